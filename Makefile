@@ -1,0 +1,36 @@
+# drpose developer commands. `make install && make test` is the whole set-up.
+PY      ?= .venv/bin/python
+TORCH   ?= torch==2.13.0
+CKPT    ?=
+PYTEST  := $(PY) -m pytest
+
+.PHONY: install test test-slow test-all train eval bench table5 reproduce-cmu clean
+
+install:
+	python3 -m venv .venv
+	$(PY) -m pip install -q --upgrade pip
+	# CPU build of torch from this machine's disk; with a GPU, install your own torch into .venv first
+	$(PY) -c "import torch" 2>/dev/null || $(PY) -m pip install -q "$(TORCH)"
+	$(PY) -m pip install -q -e ".[test]"
+
+# pytest exits 5 when it collected no test; treat that as a failure of the set-up, not success.
+test:
+	$(PYTEST) -q -m "not slow and not cuda" -p no:cacheprovider
+
+test-slow:
+	$(PYTEST) -q -m "slow" -p no:cacheprovider
+
+test-all:
+	$(PYTEST) -q -p no:cacheprovider
+
+train:
+	$(PY) train.py
+
+eval:
+	$(PY) eval.py ckpt_path=$(CKPT)
+
+bench:
+	$(PY) -m drpose.bench
+
+clean:
+	rm -rf outputs multirun/*/ .pytest_cache

@@ -1,0 +1,90 @@
+"""Base LightningDataModule: subclasses only say how to load a split as :class:`PoseArrays`."""
+
+from __future__ import annotations
+
+from abc import abstractmethod
+from collections.abc import Sequence
+
+import lightning as L
+from torch.utils.data import DataLoader
+
+from drpose.data.dataset import PoseArrays, PoseDataset, collate_batch
+
+SPLITS = ("train", "val", "test")
+
+
+class PoseDataModule(L.LightningDataModule):
+    """Train (flip-augmented), val and test loaders over in-memory pose arrays.
+
+    Subject lists ``train_subjects``, ``val_subjects`` and ``test_subjects`` have the same names for
+    every dataset; ``stride`` keeps every n-th frame of each clip and ``limit`` caps a split's rows
+    (evenly spaced, so a limited test set still covers every clip).
+    """
+
+    def __init__(
+        self,
+        train_subjects: Sequence[str] = (),
+        val_subjects: Sequence[str] = (),
+        test_subjects: Sequence[str] = (),
+        batch_size: int = 512,
+        eval_batch_size: int | None = None,
+        num_workers: int = 0,
+        flip_train: bool = True,
+        stride: int = 1,
+        test_stride: int = 1,
+        limit: int | None = None,
+    ) -> None:
+        super().__init__()
+        self.train_subjects = list(train_subjects)
+        self.val_subjects = list(val_subjects)
+        self.test_subjects = list(test_subjects)
+        self.batch_size = batch_size
+        self.eval_batch_size = eval_batch_size or batch_size
+        self.num_workers = num_workers
+        self.flip_train = flip_train
+        self.stride = stride
+        self.test_stride = test_stride
+        self.limit = limit
+        self.datasets: dict[str, PoseDataset] = {}
+
+    @abstractmethod
+    def load_split(self, split: str) -> PoseArrays:
+        """All rows of ``split`` ('train', 'val' or 'test'), before ``limit`` is applied."""
+
+    def split_arrays(self, split: str) -> PoseArrays:
+        arrays = self.load_split(split)
+        if len(arrays) == 0:
+            raise ValueError(f"{type(self).__name__}: the {split} split is empty after filtering")
+        if self.limit is not None and len(arrays) > self.limit:
+            import numpy as np
+
+            rows = np.linspace(0, len(arrays) - 1, self.limit).round().astype(np.int64)
+            arrays = arrays.subset(rows)
+        return arrays
+
+    def setup(self, stage: str | None = None) -> None:
+        wanted = {"fit": ("train", "val"), "validate": ("val",), "test": ("test",), "predict": ("test",)}
+        for split in wanted.get(stage, SPLITS) if stage else SPLITS:
+            if split not in self.datasets:
+                flip = split == "train" and self.flip_train
+                self.datasets[split] = PoseDataset(self.split_arrays(split), flip=flip)
+
+    def dataset(self, split: str) -> PoseDataset:
+        if split not in self.datasets:
+            self.datasets[split] = PoseDataset(self.split_arrays(split), flip=split == "train" and self.flip_train)
+        return self.datasets[split]
+
+    def _loader(self, split: str, shuffle: bool, batch_size: int) -> DataLoader:
+        return DataLoader(
+            self.dataset(split), batch_size=batch_size, shuffle=shuffle, collate_fn=collate_batch,
+            num_workers=self.num_workers, persistent_workers=self.num_workers > 0,
+        )
+
+    def train_dataloader(self) -> DataLoader:
+        return self._loader("train", True, self.batch_size)
+
+    def val_dataloader(self) -> DataLoader:
+        return self._loader("val", False, self.eval_batch_size)
+
+    def test_dataloader(self) -> DataLoader:
+        return self._loader("test", False, self.eval_batch_size)

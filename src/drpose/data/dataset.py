@@ -1,0 +1,121 @@
+"""In-memory pose dataset with batched fetching and the flip augmentation (every frame also flipped).
+
+Every DataModule in drpose produces :class:`PoseArrays`; :class:`PoseDataset` turns them into batches,
+dicts of tensors with these keys (shapes for a batch of B):
+
+- ``pose_2d`` (B, 17, 2) float32, normalised image coordinates (SPEC section 2)
+- ``pose_3d`` (B, 17, 3) float32, camera frame, metres, root-relative (joint 0 = 0)
+- ``root`` (B, 3) float32, camera-frame root position in metres (the trajectory, used by JPMA)
+- ``camera`` (B, 9) float32, camera vector (see :mod:`drpose.data.cameras`)
+- ``action`` (B,) int64 index into ``PoseArrays.action_names`` (action *category*)
+- ``subject`` (B,) int64 index into ``PoseArrays.subject_names``
+- ``scene`` (B,) int64 index into ``PoseArrays.scene_names`` (3DHP; -1 elsewhere)
+- ``index`` (B,) int64 row of the un-flipped sample (seeds the per-sample sampling noise)
+- ``flipped`` (B,) bool
+- any cached per-row tensors set with :meth:`PoseDataset.set_cache` (e.g. ``initial`` (B, 17, 3))
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+from torch.utils.data import Dataset
+
+from drpose.data.cameras import flip_camera
+from drpose.data.skeleton import NUM_JOINTS, flip_pose
+
+
+@dataclass
+class PoseArrays:
+    """All samples of one split as flat arrays (one row per frame and camera)."""
+
+    pose_2d: np.ndarray  # (N, 17, 2)
+    pose_3d: np.ndarray  # (N, 17, 3)
+    root: np.ndarray  # (N, 3)
+    camera: np.ndarray  # (N, 9)
+    action: np.ndarray  # (N,)
+    subject: np.ndarray  # (N,)
+    action_names: list[str]
+    subject_names: list[str]
+    scene: np.ndarray | None = None  # (N,)
+    scene_names: list[str] = field(default_factory=list)
+    resolution: np.ndarray | None = None  # (N, 2) image width, height in pixels
+
+    def __post_init__(self) -> None:
+        n = len(self.pose_2d)
+        expect = {
+            "pose_2d": (n, NUM_JOINTS, 2), "pose_3d": (n, NUM_JOINTS, 3), "root": (n, 3),
+            "camera": (n, 9), "action": (n,), "subject": (n,),
+        }
+        for name, shape in expect.items():
+            got = getattr(self, name).shape
+            if tuple(got) != shape:
+                raise ValueError(f"PoseArrays.{name}: expected shape {shape}, got {tuple(got)}")
+        if self.scene is None:
+            self.scene = np.full(n, -1, dtype=np.int64)
+
+    def __len__(self) -> int:
+        return len(self.pose_2d)
+
+    def subset(self, rows: np.ndarray) -> "PoseArrays":
+        """The rows given (index array or boolean mask), names kept."""
+        pick = lambda a: None if a is None else a[rows]  # noqa: E731
+        return PoseArrays(
+            pose_2d=self.pose_2d[rows], pose_3d=self.pose_3d[rows], root=self.root[rows],
+            camera=self.camera[rows], action=self.action[rows], subject=self.subject[rows],
+            action_names=self.action_names, subject_names=self.subject_names,
+            scene=pick(self.scene), scene_names=self.scene_names, resolution=pick(self.resolution),
+        )
+
+
+class PoseDataset(Dataset):
+    """Rows of :class:`PoseArrays`; with ``flip=True`` rows N..2N-1 are the mirrored copies."""
+
+    def __init__(self, arrays: PoseArrays, flip: bool = False) -> None:
+        self.arrays = arrays
+        self.flip = flip
+        self.n = len(arrays)
+        t = lambda a, dt=torch.float32: torch.as_tensor(np.ascontiguousarray(a), dtype=dt)  # noqa: E731
+        base = {
+            "pose_2d": t(arrays.pose_2d), "pose_3d": t(arrays.pose_3d), "root": t(arrays.root),
+            "camera": t(arrays.camera), "action": t(arrays.action, torch.int64),
+            "subject": t(arrays.subject, torch.int64), "scene": t(arrays.scene, torch.int64),
+            "index": torch.arange(self.n, dtype=torch.int64),
+            "flipped": torch.zeros(self.n, dtype=torch.bool),
+        }
+        if flip:
+            mirrored = dict(base)
+            mirrored["pose_2d"] = flip_pose(base["pose_2d"])
+            mirrored["pose_3d"] = flip_pose(base["pose_3d"])
+            root = base["root"].clone()
+            root[:, 0] = -root[:, 0]
+            mirrored["root"] = root
+            mirrored["camera"] = flip_camera(base["camera"])
+            mirrored["flipped"] = torch.ones(self.n, dtype=torch.bool)
+            base = {k: torch.cat([base[k], mirrored[k]]) for k in base}
+        self.tensors = base
+
+    def __len__(self) -> int:
+        return len(self.tensors["index"])
+
+    def set_cache(self, name: str, values: torch.Tensor) -> None:
+        """Attach a per-row tensor (e.g. the frozen predictor's outputs) returned with every batch."""
+        if len(values) != len(self):
+            raise ValueError(f"cache '{name}' has {len(values)} rows for a dataset of {len(self)}")
+        self.tensors[name] = values
+
+    def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
+        return {k: v[i] for k, v in self.tensors.items()}
+
+    def __getitems__(self, rows: list[int]) -> dict[str, torch.Tensor]:
+        idx = torch.as_tensor(rows, dtype=torch.int64)
+        return {k: v.index_select(0, idx) for k, v in self.tensors.items()}
+
+
+def collate_batch(batch: dict[str, torch.Tensor] | list[dict[str, torch.Tensor]]) -> dict[str, torch.Tensor]:
+    """Collate for DataLoader: ``__getitems__`` already returns a batch; fall back to stacking dicts."""
+    if isinstance(batch, dict):
+        return batch
+    return {k: torch.stack([b[k] for b in batch]) for k in batch[0]}
