@@ -1,0 +1,1 @@
+"""Preparation commands (``drpose-prepare``): convert official dataset files to the VideoPose3D layout."""

@@ -1,0 +1,26 @@
+"""``drpose-prepare <command>``: each preparation module registers one sub-command."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+
+# Each module exposes ``add_parser(subparsers)`` that registers its sub-command with ``func=``.
+COMMANDS = ("drpose.prepare.h36m", "drpose.prepare.mpi3dhp", "drpose.prepare.check", "drpose.prepare.mocap")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="drpose-prepare", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+    for name in COMMANDS:
+        importlib.import_module(name).add_parser(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return int(args.func(args) or 0)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
