@@ -134,3 +134,8 @@ def flip_camera(camera: torch.Tensor | np.ndarray) -> torch.Tensor | np.ndarray:
     out[..., 2] = -out[..., 2]
     out[..., 7] = -out[..., 7]
     return out
+
+
+def packaged_h36m_cameras() -> Path:
+    """Path of the public Human3.6M calibration carried inside the package."""
+    return Path(__file__).with_name("assets") / "h36m_cameras.json"
