@@ -8,7 +8,7 @@ from collections.abc import Sequence
 import lightning as L
 from torch.utils.data import DataLoader
 
-from drpose.data.dataset import PoseArrays, PoseDataset, collate_batch
+from drpose.data.dataset import EpochShuffleSampler, PoseArrays, PoseDataset, collate_batch
 
 SPLITS = ("train", "val", "test")
 
@@ -33,6 +33,7 @@ class PoseDataModule(L.LightningDataModule):
         stride: int = 1,
         test_stride: int = 1,
         limit: int | None = None,
+        seed: int = 1,
     ) -> None:
         super().__init__()
         self.train_subjects = list(train_subjects)
@@ -45,6 +46,7 @@ class PoseDataModule(L.LightningDataModule):
         self.stride = stride
         self.test_stride = test_stride
         self.limit = limit
+        self.seed = seed
         self.datasets: dict[str, PoseDataset] = {}
 
     @abstractmethod
@@ -75,8 +77,10 @@ class PoseDataModule(L.LightningDataModule):
         return self.datasets[split]
 
     def _loader(self, split: str, shuffle: bool, batch_size: int) -> DataLoader:
+        ds = self.dataset(split)
+        sampler = EpochShuffleSampler(len(ds), self.seed) if shuffle else None
         return DataLoader(
-            self.dataset(split), batch_size=batch_size, shuffle=shuffle, collate_fn=collate_batch,
+            ds, batch_size=batch_size, sampler=sampler, collate_fn=collate_batch,
             num_workers=self.num_workers, persistent_workers=self.num_workers > 0,
         )
 

@@ -119,3 +119,20 @@ def collate_batch(batch: dict[str, torch.Tensor] | list[dict[str, torch.Tensor]]
     if isinstance(batch, dict):
         return batch
     return {k: torch.stack([b[k] for b in batch]) for k in batch[0]}
+
+
+class EpochShuffleSampler(torch.utils.data.Sampler[int]):
+    """Random order that depends only on (seed, epoch): resumed runs see the same batches."""
+
+    def __init__(self, n: int, seed: int = 0) -> None:
+        self.n, self.seed, self.epoch = n, int(seed), 0
+
+    def set_epoch(self, epoch: int) -> None:  # Lightning calls this before every epoch
+        self.epoch = int(epoch)
+
+    def __len__(self) -> int:
+        return self.n
+
+    def __iter__(self):
+        g = torch.Generator().manual_seed(self.seed * 1_000_003 + self.epoch)
+        return iter(torch.randperm(self.n, generator=g).tolist())

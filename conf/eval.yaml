@@ -1,0 +1,19 @@
+# python eval.py ckpt_path=<refiner.ckpt | predictor.ckpt | run folder> [sampler.H=.. sampler.K=..] [data=..]
+# Data, predictor and refiner come from the checkpoint; `data=<name>` or data.* overrides replace them.
+defaults:
+  - _self_
+  - sampler: default
+  - trainer: cpu
+  - logger: none
+  - paths: default
+  - hydra: default
+  - data: from_ckpt
+  - experiment: null
+
+task_name: eval
+seed: 1
+ckpt_path: ???
+
+eval:
+  per_step: false
+  figures: 4

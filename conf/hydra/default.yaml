@@ -1,0 +1,21 @@
+# Run and sweep folders: outputs/<task>/<date>/<time>, multirun/<task>/<date>/<time>/<job>_<overrides>.
+# Time has microseconds so that two runs (or sweeps) started in the same second never share a folder.
+run:
+  dir: ${paths.log_dir}/${task_name}/${now:%Y-%m-%d}/${now:%H-%M-%S-%f}
+sweep:
+  dir: ${paths.root_dir}/multirun/${task_name}/${now:%Y-%m-%d}/${now:%H-%M-%S-%f}
+  subdir: ${hydra.job.num}_${hydra.job.override_dirname}
+job:
+  chdir: false
+  config:
+    override_dirname:
+      kv_sep: "="
+      item_sep: ","
+      exclude_keys: [ckpt_path, data.root, paths.root_dir, paths.shared_dir, experiment, logger]
+callbacks:
+  sweep_summary:
+    _target_: drpose.callbacks.sweep_summary.SweepSummaryCallback
+job_logging:
+  handlers:
+    file:
+      filename: ${hydra.runtime.output_dir}/${task_name}.log

@@ -1,0 +1,2 @@
+# No experiment logger (results.json and the CSV tables are still written).
+{}

@@ -1,0 +1,47 @@
+# python train.py [data=..] [predictor=..] [refiner=..] [sampler=..] [experiment=..]
+# Stage 1 trains the predictor (skipped when predictor.ckpt is given), stage 2 freezes it and trains the
+# refiner (skipped when refiner=none); then the test split is evaluated exactly as eval.py does.
+defaults:
+  - _self_
+  - data: synthetic
+  - predictor: dcgct
+  - refiner: sgct_prm
+  - sampler: default
+  - diffusion: cosine
+  - trainer: cpu
+  - logger: csv
+  - paths: default
+  - hydra: default
+  - experiment: null
+
+task_name: train
+seed: 1
+# Resume: "last" (the newest run of this task with a last.ckpt), a run folder, or a last.ckpt path.
+ckpt_path: null
+
+optim:
+  lr: 5.0e-4
+  amsgrad: true
+  # After each epoch e (1-based): lr *= decay_every_5 if e % 5 == 0 else decay (SPEC sections 4 and 8).
+  decay: 0.95
+  decay_every_5: 0.5
+
+stages:
+  predictor:
+    max_epochs: 8
+    # DC-GCT is trained with the weighted MPJPE, HTNet with plain MPJPE (SPEC section 4).
+    loss: ${oc.select:predictor.loss,weighted_mpjpe}
+  refiner:
+    max_epochs: 8
+    loss: weighted_mpjpe
+    # Model selection on the validation split: single hypothesis (H=1, K=1), as the paper's tables.
+    val_H: 1
+    val_K: 1
+
+eval:
+  # Add the curve of every sampling step (labelled "per_step", never used for selection).
+  per_step: false
+  # Pose figures of a few fixed test samples saved into the run folder (and W&B when enabled).
+  figures: 4
+  # Which checkpoint of each stage is kept for the final test: best (by validation MPJPE) or last.
+  select: best

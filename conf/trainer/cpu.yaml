@@ -1,0 +1,9 @@
+_target_: lightning.pytorch.Trainer
+accelerator: cpu
+devices: 1
+precision: 32-true
+deterministic: false
+log_every_n_steps: 20
+num_sanity_val_steps: 0
+enable_model_summary: false
+gradient_clip_val: null

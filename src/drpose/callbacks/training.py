@@ -1,0 +1,36 @@
+"""Lightning callbacks that make training reproducible and interruptions harmless."""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import lightning as L
+import torch
+
+log = logging.getLogger("drpose")
+
+
+class EpochSeed(L.Callback):
+    """Reseed the global RNG at every epoch start from (seed, epoch): dropout, timesteps and noise of an
+    epoch then depend only on the seed and the epoch, so a run resumed from ``last.ckpt`` continues
+    exactly as the uninterrupted run would have."""
+
+    def __init__(self, seed: int) -> None:
+        self.seed = int(seed)
+
+    def on_train_epoch_start(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        torch.manual_seed(self.seed * 1_000_003 + trainer.current_epoch)
+
+
+class SaveOnInterrupt(L.Callback):
+    """On Ctrl-C (SIGINT), SIGTERM or any crash during fit, save ``last.ckpt`` so ``ckpt_path=last`` resumes."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+
+    def on_exception(self, trainer: L.Trainer, pl_module: L.LightningModule, exception: BaseException) -> None:
+        if trainer.global_step == 0:
+            return
+        trainer.save_checkpoint(self.path)
+        log.warning("training interrupted (%s): saved %s; resume with ckpt_path=last", type(exception).__name__, self.path)

@@ -1,0 +1,29 @@
+"""OmegaConf resolvers used by the configs, registered once before Hydra composes anything."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from omegaconf import OmegaConf
+
+
+def _asset(name: str) -> str:
+    path = Path(__file__).parent / "data" / "assets" / name
+    if not path.is_file():
+        raise FileNotFoundError(f"packaged asset not found: {path}")
+    return str(path)
+
+
+def _wandb_offline() -> bool:
+    """W&B stays offline unless WANDB_MODE=online says otherwise."""
+    return os.environ.get("WANDB_MODE", "offline") != "online"
+
+
+def register_resolvers() -> None:
+    """Register drpose's resolvers (idempotent)."""
+    OmegaConf.register_new_resolver("drpose_asset", _asset, replace=True)
+    OmegaConf.register_new_resolver("drpose_wandb_offline", _wandb_offline, replace=True)
+
+
+register_resolvers()

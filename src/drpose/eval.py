@@ -1,0 +1,64 @@
+"""``python eval.py ckpt_path=...``: the initial predictor and every reduction of the refined hypotheses,
+on the test split, written to ``results.json`` (SPEC sections 7 and 9)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import hydra
+from hydra.utils import instantiate
+from omegaconf import DictConfig, OmegaConf
+
+import drpose.config  # noqa: F401  (registers resolvers)
+from drpose.runner import load_drpose, run_test
+from drpose.train import CONF_DIR
+
+FROM_CKPT = "_from_ckpt_"
+
+
+def resolve_checkpoint(path: str) -> Path:
+    """A checkpoint file, or a training run folder (its refiner.ckpt, else its predictor.ckpt)."""
+    p = Path(path)
+    if p.is_dir():
+        for cand in (p / "checkpoints/refiner/refiner.ckpt", p / "checkpoints/predictor/predictor.ckpt"):
+            if cand.is_file():
+                return cand
+        raise FileNotFoundError(f"ckpt_path={path}: no checkpoints/refiner/refiner.ckpt or checkpoints/predictor/predictor.ckpt in it")
+    if not p.is_file():
+        raise FileNotFoundError(f"ckpt_path={path}: no such checkpoint file")
+    return p
+
+
+def data_config(cfg: DictConfig, stored: dict[str, Any]) -> dict[str, Any]:
+    """The checkpoint's data config with the command line's non-null data.* values, or the chosen group."""
+    chosen = OmegaConf.to_container(cfg.data, resolve=True)
+    if not chosen.pop(FROM_CKPT, False):
+        return chosen
+    merged = dict(stored)
+    for key, value in chosen.items():
+        if value is None:
+            continue
+        if key not in merged:
+            raise KeyError(f"data.{key} is not an option of the checkpoint's dataset ({merged.get('_target_')}); "
+                           f"its options: {sorted(k for k in merged if not k.startswith('_'))}")
+        merged[key] = value
+    return merged
+
+
+def evaluate(cfg: DictConfig) -> dict[str, Any]:
+    path = resolve_checkpoint(cfg.ckpt_path)
+    module, stored = load_drpose(path)
+    data_cfg = data_config(cfg, stored["data"])
+    dm = instantiate(data_cfg)
+    return run_test(module, dm, cfg, Path(cfg.paths.output_dir), extra={"checkpoint": str(path), "data": data_cfg})
+
+
+@hydra.main(version_base="1.3", config_path=CONF_DIR, config_name="eval")
+def main(cfg: DictConfig) -> float | None:
+    results = evaluate(cfg)
+    return results.get("j_agg/mpjpe", results.get("initial/mpjpe"))
+
+
+if __name__ == "__main__":
+    main()

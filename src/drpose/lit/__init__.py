@@ -1,0 +1,1 @@
+"""LightningModules: the predictor stage and the refiner stage (frozen predictor + trainable refiner)."""

@@ -1,0 +1,168 @@
+"""Shared plumbing of the entry points: trainers, loggers, model loading, the test pass, results files."""
+
+from __future__ import annotations
+
+import csv
+import io
+import logging
+from pathlib import Path
+from typing import Any
+
+import lightning as L
+import torch
+from hydra.core.hydra_config import HydraConfig
+from hydra.utils import instantiate
+from omegaconf import DictConfig, OmegaConf
+
+from drpose.checkpoint import AtomicCheckpointIO, atomic_write_json, atomic_write_text, load_checkpoint
+from drpose.lit.drpose_module import DRPoseModule
+
+log = logging.getLogger("drpose")
+
+
+def to_dict(cfg: DictConfig) -> dict[str, Any]:
+    """Resolved config as plain containers, without Hydra's own node (stored in every checkpoint)."""
+    out = OmegaConf.to_container(cfg, resolve=True)
+    out.pop("hydra", None)
+    return out
+
+
+def is_multirun() -> bool:
+    try:
+        return HydraConfig.get().mode.name == "MULTIRUN"
+    except ValueError:
+        return False
+
+
+def build_loggers(cfg: DictConfig, run_dir: Path) -> list[Any]:
+    """Instantiate the ``logger`` group; W&B runs of one sweep share a group (the sweep folder)."""
+    loggers = []
+    for name, lcfg in (cfg.get("logger") or {}).items():
+        if lcfg is None or "_target_" not in lcfg:
+            continue
+        if name == "wandb" and lcfg.get("group") is None and is_multirun():
+            lcfg = OmegaConf.merge(lcfg, {"group": Path(HydraConfig.get().sweep.dir).name})
+        loggers.append(instantiate(lcfg))
+    return loggers
+
+
+def build_trainer(cfg: DictConfig, run_dir: Path, callbacks: list[Any], max_epochs: int, loggers=None, **kw: Any) -> L.Trainer:
+    """A Lightning Trainer from the ``trainer`` group, with atomic/safe checkpoint IO."""
+    return instantiate(
+        cfg.trainer, max_epochs=max_epochs, callbacks=callbacks, logger=loggers if loggers else False,
+        default_root_dir=str(run_dir), plugins=[AtomicCheckpointIO()], **kw,
+    )
+
+
+def module_cfg(ckpt: dict[str, Any], path: Path) -> dict[str, Any]:
+    """The resolved config stored in a drpose checkpoint (exported or Lightning)."""
+    cfg = ckpt.get("cfg") or (ckpt.get("hyper_parameters") or {}).get("cfg")
+    if not isinstance(cfg, dict) or "predictor" not in cfg:
+        raise ValueError(f"{path} is not a drpose checkpoint: it holds no resolved config ('cfg')")
+    return cfg
+
+
+def load_state(module: torch.nn.Module, state: dict[str, torch.Tensor], path: Path, what: str) -> None:
+    """load_state_dict that reports exactly which keys and shapes differ."""
+    own = module.state_dict()
+    missing = sorted(set(own) - set(state))
+    unexpected = sorted(set(state) - set(own))
+    shapes = [f"{k}: checkpoint {tuple(state[k].shape)} vs model {tuple(own[k].shape)}"
+              for k in sorted(set(own) & set(state)) if tuple(own[k].shape) != tuple(state[k].shape)]
+    if missing or unexpected or shapes:
+        def show(items):
+            return ", ".join(items[:8]) + (f" ... ({len(items)} in all)" if len(items) > 8 else "")
+        parts = [f"missing keys: {show(missing)}" if missing else "", f"unexpected keys: {show(unexpected)}" if unexpected else "",
+                 f"shape mismatches: {show(shapes)}" if shapes else ""]
+        raise ValueError(f"checkpoint {path} does not fit {what}: " + "; ".join(p for p in parts if p))
+    module.load_state_dict(state)
+
+
+def load_drpose(path: str | Path, cfg_overrides: dict[str, Any] | None = None) -> tuple[DRPoseModule, dict[str, Any]]:
+    """A DRPoseModule from an exported ``refiner.ckpt``/``predictor.ckpt`` or a Lightning checkpoint."""
+    path = Path(path)
+    ckpt = load_checkpoint(path)
+    cfg = module_cfg(ckpt, path)
+    kind = ckpt.get("kind") or (ckpt.get("hyper_parameters") or {}).get("kind")
+    if kind == "predictor":
+        cfg = {**cfg, "refiner": {"name": "none"}}
+    if cfg_overrides:
+        cfg = {**cfg, **cfg_overrides}
+    module = DRPoseModule(cfg)
+    state = ckpt["state_dict"]
+    what = f"predictor={cfg['predictor']['name']} refiner={cfg['refiner']['name']}"
+    if kind == "predictor":
+        load_state(module.predictor, {k.removeprefix("predictor."): v for k, v in state.items()}, path, what)
+    else:
+        load_state(module, state, path, what)
+    return module.eval(), cfg
+
+
+def run_test(module: DRPoseModule, datamodule: L.LightningDataModule, cfg: DictConfig, run_dir: Path,
+             extra: dict[str, Any]) -> dict[str, Any]:
+    """Evaluate the test split as eval.py does and write results.json, per_action.csv and figures."""
+    module.test_sampler = OmegaConf.to_container(cfg.sampler, resolve=True)
+    module.per_step = bool(cfg.eval.get("per_step", False))
+    module.cfg = {**module.cfg, "eval": OmegaConf.to_container(cfg.eval, resolve=True)}
+    loggers = build_loggers(cfg, run_dir)
+    trainer = build_trainer(cfg, run_dir, callbacks=[], max_epochs=1, loggers=loggers, enable_progress_bar=True)
+    trainer.test(module, datamodule=datamodule, verbose=False)
+    flat, table = module.evaluator.compute()
+    arrays = datamodule.dataset("test").arrays
+    results: dict[str, Any] = {
+        **flat,
+        "H": int(cfg.sampler.H) if module.refiner is not None else None,
+        "K": int(cfg.sampler.K) if module.refiner is not None else None,
+        "n_samples": len(arrays),
+        "n_actions": len(table),
+        "averaging": "plain keys: action-wise (mean of per-category means); *_framewise: mean over poses",
+        "reported_step": "last sampling step (no selection on the test set)",
+        "oracle_keys": "oracle_* use the ground truth to pick hypotheses: upper bounds, not deployable",
+        **extra,
+    }
+    if trainer.is_global_zero:
+        atomic_write_json(run_dir / "results.json", results)
+        write_table(run_dir / "per_action.csv", table)
+        save_figures(module.figure_samples, run_dir / "figures", loggers)
+        for lg in loggers:
+            lg.log_metrics({f"test/{k}": v for k, v in flat.items() if isinstance(v, float)})
+            log_table(lg, table)
+        log.info("results: %s", {k: round(v, 2) for k, v in flat.items() if isinstance(v, float) and k.endswith("mpjpe")})
+    return results
+
+
+def write_table(path: Path, rows: list[dict[str, Any]]) -> None:
+    if not rows:
+        return
+    keys = list(dict.fromkeys(k for r in rows for k in r))
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=keys)
+    writer.writeheader()
+    writer.writerows(rows)
+    atomic_write_text(path, buf.getvalue())
+
+
+def log_table(logger: Any, rows: list[dict[str, Any]]) -> None:
+    """Per-action table to W&B (other loggers get the flat metrics only)."""
+    if rows and hasattr(logger, "log_table"):
+        keys = list(dict.fromkeys(k for r in rows for k in r))
+        logger.log_table("test/per_action", columns=keys, data=[[r.get(k) for k in keys] for r in rows])
+
+
+def save_figures(samples: list[dict[str, torch.Tensor]], folder: Path, loggers: list[Any]) -> None:
+    """Figure-5-style plots of the fixed figure samples (and to W&B when enabled)."""
+    if not samples:
+        return
+    from drpose import vis
+
+    folder.mkdir(parents=True, exist_ok=True)
+    for s in samples:
+        path = folder / f"sample_{s['row']:06d}.png"
+        vis.plot_poses_3d(
+            initial=s["initial"].numpy(), refined=s["refined"].numpy() if "refined" in s else None,
+            hypotheses=s["hypotheses"].numpy() if "hypotheses" in s else None,
+            ground_truth=s["ground_truth"].numpy(), title=f"test row {s['row']}", path=path,
+        )
+        for lg in loggers:
+            if hasattr(lg, "log_image"):
+                lg.log_image(key="test/poses", images=[str(path)], caption=[path.stem])

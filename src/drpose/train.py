@@ -1,0 +1,125 @@
+"""``python train.py``: stage 1 trains the predictor, stage 2 the refiner on the frozen predictor, then
+the test split is evaluated exactly as ``eval.py`` does (SPEC sections 4, 8, 9)."""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+from typing import Any
+
+import hydra
+import lightning as L
+from hydra.utils import instantiate
+from lightning.pytorch.callbacks import LearningRateMonitor, ModelCheckpoint
+from omegaconf import DictConfig
+
+import drpose.config  # noqa: F401  (registers resolvers)
+from drpose.callbacks.training import EpochSeed, SaveOnInterrupt
+from drpose.checkpoint import load_checkpoint, save_checkpoint
+from drpose.lit.drpose_module import NO_REFINER, DRPoseModule
+from drpose.lit.predictor_module import PredictorModule
+from drpose.runner import build_loggers, build_trainer, load_drpose, run_test, to_dict
+
+log = logging.getLogger("drpose")
+CONF_DIR = str(Path(__file__).resolve().parents[2] / "conf")
+
+
+def resolve_run_dir(cfg: DictConfig) -> tuple[Path, bool]:
+    """The run folder, and whether this run resumes an earlier one (``ckpt_path=last|<dir>|<last.ckpt>``)."""
+    fresh = Path(cfg.paths.output_dir)
+    if cfg.ckpt_path is None:
+        return fresh, False
+    if cfg.ckpt_path == "last":
+        base = Path(cfg.paths.log_dir) / cfg.task_name
+        found = sorted(base.glob("*/*/checkpoints/*/last.ckpt"), key=lambda p: p.stat().st_mtime)
+        if not found:
+            raise FileNotFoundError(f"ckpt_path=last: no run with checkpoints/*/last.ckpt under {base}")
+        run = found[-1].parents[2]
+    else:
+        p = Path(cfg.ckpt_path)
+        if p.is_dir():
+            run = p
+        elif p.is_file() and p.parent.parent.name == "checkpoints":
+            run = p.parents[2]
+        else:
+            raise FileNotFoundError(f"ckpt_path={cfg.ckpt_path}: expected 'last', a run folder or <run>/checkpoints/<stage>/last.ckpt")
+    if not (run / "checkpoints").is_dir():
+        raise FileNotFoundError(f"ckpt_path={cfg.ckpt_path}: {run} has no checkpoints/ folder")
+    log.info("resuming the run in %s", run)
+    return run, True
+
+
+def fit_stage(name: str, module: L.LightningModule, dm: L.LightningDataModule, cfg: DictConfig,
+              run_dir: Path, max_epochs: int) -> dict[str, Any]:
+    """Train one stage (resuming from its last.ckpt if present); return the selected state and its info."""
+    stage_dir = run_dir / "checkpoints" / name
+    last = stage_dir / "last.ckpt"
+    ckpt_cb = ModelCheckpoint(
+        dirpath=stage_dir, filename="best", monitor="val/mpjpe", mode="min", save_last=True, save_top_k=1,
+        auto_insert_metric_name=False, enable_version_counter=False,
+    )
+    loggers = build_loggers(cfg, run_dir)
+    callbacks = [ckpt_cb, EpochSeed(cfg.seed), SaveOnInterrupt(last)]
+    if loggers:
+        callbacks.append(LearningRateMonitor(logging_interval="epoch"))
+    trainer = build_trainer(cfg, run_dir, callbacks, max_epochs=max_epochs, loggers=loggers)
+    trainer.fit(module, datamodule=dm, ckpt_path=str(last) if last.is_file() else None)
+    select = cfg.eval.get("select", "best")
+    chosen = Path(ckpt_cb.best_model_path) if select == "best" and ckpt_cb.best_model_path else last
+    ckpt = load_checkpoint(chosen)
+    score = ckpt_cb.best_model_score
+    return {"state_dict": ckpt["state_dict"], "epoch": ckpt.get("epoch"), "selected": f"{select} ({chosen.name})",
+            "best_val_mpjpe": float(score) if score is not None else None}
+
+
+def export(path: Path, kind: str, cfg: dict[str, Any], info: dict[str, Any]) -> None:
+    """A compact, self-contained checkpoint: weights + resolved config (read with weights_only=True)."""
+    save_checkpoint({"kind": kind, "cfg": cfg, **info}, path)
+
+
+def train(cfg: DictConfig) -> dict[str, Any]:
+    run_dir, resuming = resolve_run_dir(cfg)
+    L.seed_everything(cfg.seed, workers=True)
+    cfgd = to_dict(cfg)
+    dm = instantiate(cfg.data)
+    ck = run_dir / "checkpoints"
+    pred_export = ck / "predictor" / "predictor.ckpt"
+
+    # Stage 1: the predictor (or the one given by predictor.ckpt).
+    if cfg.predictor.get("ckpt"):
+        src = Path(cfg.predictor.ckpt)
+        pmodule, _ = load_drpose(src)
+        pred_state = {f"predictor.{k}": v for k, v in pmodule.predictor.state_dict().items()}
+        log.info("stage 1 skipped: predictor from %s", src)
+    elif resuming and pred_export.is_file():
+        pred_state = load_checkpoint(pred_export)["state_dict"]
+        log.info("stage 1 already done: %s", pred_export)
+    else:
+        info = fit_stage("predictor", PredictorModule(cfgd), dm, cfg, run_dir, cfg.stages.predictor.max_epochs)
+        export(pred_export, "predictor", cfgd, info)
+        pred_state = info["state_dict"]
+        log.info("stage 1 done: %s (%s, val MPJPE %s mm)", pred_export, info["selected"], info["best_val_mpjpe"])
+    final = pred_export
+
+    # Stage 2: the refiner on the frozen predictor.
+    module = DRPoseModule(cfgd)
+    module.predictor.load_state_dict({k.removeprefix("predictor."): v for k, v in pred_state.items()})
+    if cfg.refiner.name != NO_REFINER:
+        info = fit_stage("refiner", module, dm, cfg, run_dir, cfg.stages.refiner.max_epochs)
+        final = ck / "refiner" / "refiner.ckpt"
+        export(final, "drpose", cfgd, info)
+        module.load_state_dict(info["state_dict"])
+        log.info("stage 2 done: %s (%s, val MPJPE %s mm)", final, info["selected"], info["best_val_mpjpe"])
+
+    module, _ = load_drpose(final)  # exactly what eval.py will load
+    return run_test(module, dm, cfg, run_dir, extra={"checkpoint": str(final), "data": cfgd["data"]})
+
+
+@hydra.main(version_base="1.3", config_path=CONF_DIR, config_name="train")
+def main(cfg: DictConfig) -> float | None:
+    results = train(cfg)
+    return results.get("j_agg/mpjpe", results.get("initial/mpjpe"))
+
+
+if __name__ == "__main__":
+    main()
