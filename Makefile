@@ -13,12 +13,15 @@ install:
 	$(PY) -c "import torch" 2>/dev/null || $(PY) -m pip install -q "$(TORCH)"
 	$(PY) -m pip install -q -e ".[test]"
 
-# pytest exits 5 when it collected no test; treat that as a failure of the set-up, not success.
+# pytest exits 5 when it collected no test: for `test` that is a broken set-up (fail loudly); for
+# `test-slow` it only means there is no slow test on this checkout.
 test:
-	$(PYTEST) -q -m "not slow and not cuda" -p no:cacheprovider
+	@$(PYTEST) -q -m "not slow and not cuda" -p no:cacheprovider; rc=$$?; \
+	if [ $$rc -eq 5 ]; then echo "make test: pytest collected no tests (exit 5)"; exit 1; fi; exit $$rc
 
 test-slow:
-	$(PYTEST) -q -m "slow" -p no:cacheprovider
+	@$(PYTEST) -q -m "slow" -p no:cacheprovider; rc=$$?; \
+	if [ $$rc -eq 5 ]; then echo "make test-slow: no slow tests collected"; exit 0; fi; exit $$rc
 
 test-all:
 	$(PYTEST) -q -p no:cacheprovider
