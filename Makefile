@@ -37,3 +37,9 @@ bench:
 
 clean:
 	rm -rf outputs multirun/*/ .pytest_cache
+
+# Paper Table 5 grid on a trained refiner: make table5 CKPT=checkpoints/cmu/detector/refiner.ckpt
+table5:
+	@test -n "$(CKPT)" || (echo "usage: make table5 CKPT=<refiner.ckpt>"; exit 2)
+	$(PY) eval.py -m experiment=table5 ckpt_path=$(CKPT) $(ARGS)
+	@$(PY) -m drpose.tables table5 "$$(ls -td multirun/table5/*/* | head -1)"

@@ -1,0 +1,65 @@
+"""Paper-style tables from a sweep's ``summary.csv``: ``python -m drpose.tables table5|table4 <sweep dir>``."""
+
+from __future__ import annotations
+
+import argparse
+import csv
+from pathlib import Path
+
+
+def read_summary(sweep_dir: str | Path) -> list[dict[str, str]]:
+    path = Path(sweep_dir) / "summary.csv"
+    if not path.is_file():
+        raise FileNotFoundError(f"no summary.csv in {sweep_dir} (is it a finished sweep folder?)")
+    with path.open() as f:
+        return list(csv.DictReader(f))
+
+
+def _num(v: str | None) -> str:
+    try:
+        return f"{float(v):.1f}"
+    except (TypeError, ValueError):
+        return "failed" if v is None else str(v)
+
+
+def _key(row: dict[str, str], name: str) -> str:
+    return row.get(f"sampler.{name}") or row.get(name) or ""
+
+
+def table5(rows: list[dict[str, str]], metric: str = "mpjpe") -> str:
+    """Strategy x (H, K) grid: average = p_agg, aggregate = j_agg; oracle rows labelled as oracle."""
+    grid = sorted({(int(_key(r, "H")), int(_key(r, "K"))) for r in rows if _key(r, "H")})
+    by = {(int(_key(r, "H")), int(_key(r, "K"))): r for r in rows if _key(r, "H")}
+    head = "| strategy | " + " | ".join(f"H={h}, K={k}" for h, k in grid) + " |"
+    lines = [head, "|---|" + "---|" * len(grid)]
+    names = [("Average (P-Agg)", "p_agg"), ("Aggregate (J-Agg, JPMA)", "j_agg"),
+             ("oracle: best pose of H (P-Best)", "oracle_p_best"), ("oracle: best joint of H (J-Best)", "oracle_j_best")]
+    for label, mode in names:
+        lines.append(f"| {label} | " + " | ".join(_num(by[g].get(f"{mode}/{metric}")) for g in grid) + " |")
+    return "\n".join(lines) + f"\n\n{metric.upper()} in mm, action-wise mean, last sampling step; oracle rows use the ground truth.\n"
+
+
+def table4(rows: list[dict[str, str]]) -> str:
+    """Predictor x refiner ablation at H=1, K=1 (refined = j_agg of one hypothesis)."""
+    lines = ["| predictor | refiner | initial MPJPE | refined MPJPE | refined P-MPJPE |", "|---|---|---|---|---|"]
+    for r in rows:
+        refined = r.get("j_agg/mpjpe") or r.get("initial/mpjpe")
+        refined_p = r.get("j_agg/p_mpjpe") or r.get("initial/p_mpjpe")
+        lines.append(f"| {r.get('predictor', '')} | {r.get('refiner', '')} | {_num(r.get('initial/mpjpe'))} | "
+                     f"{_num(refined)} | {_num(refined_p)} |")
+    return "\n".join(lines) + "\n\nmm, action-wise mean; refiner=none rows show the predictor alone.\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m drpose.tables", description=__doc__)
+    parser.add_argument("table", choices=["table4", "table5"])
+    parser.add_argument("sweep_dir")
+    parser.add_argument("--metric", default="mpjpe", help="table5 metric: mpjpe or p_mpjpe")
+    args = parser.parse_args(argv)
+    rows = read_summary(args.sweep_dir)
+    print(table5(rows, args.metric) if args.table == "table5" else table4(rows))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
