@@ -264,27 +264,23 @@ def test_pose_error_metric_errors_are_specific() -> None:
 # ---------------------------------------------------------------- PCKMetric
 
 
-def test_pck_metric_frame_weighted_scenes_and_merged_groups() -> None:
+def test_pck_metric_is_frame_weighted_per_scene() -> None:
     target = torch.zeros(5, 17, 3)
     err_m = torch.tensor([0.1, 0.1, 0.2, 0.1, 0.2])  # metres; 100 mm passes 150, 200 mm fails
     pred = target + torch.stack([err_m, torch.zeros(5), torch.zeros(5)], dim=-1)[:, None]
-    scene = torch.tensor([0, 0, 1, 4, 5])  # TS1, TS1, TS2, TS5, TS6
-    metric = PCKMetric(6, [f"TS{i}" for i in range(1, 7)],
-                       merged_groups={"GS": [0, 1], "noGS": [2, 3], "Outdoor": [4, 5]})
+    scene = torch.tensor([0, 0, 0, 2, 2])
+    metric = PCKMetric(3, ["GS", "noGS", "Outdoor"])
     metric.update(pred, target, scene)
     out = metric.compute()
-    assert out["pck"].item() == pytest.approx(100 * 3 / 5)
+    assert out["pck"].item() == pytest.approx(100 * 3 / 5)  # frame-weighted, not (200/3 + 50) / 2
     assert out["auc"].item() == pytest.approx(100 * (3 * 10 / 31) / 5)  # 100 mm passes 105..150 only
     assert out["mpjpe"].item() == pytest.approx((3 * 100 + 2 * 200) / 5)
     gs = out["per_group"]["GS"]
-    assert gs["pck"] == pytest.approx(100 * 2 / 3) and gs["n"] == 3  # frame-weighted, not (100 + 0) / 2
+    assert gs["pck"] == pytest.approx(100 * 2 / 3) and gs["n"] == 3
+    assert gs["mpjpe"] == pytest.approx(400 / 3)
     assert out["per_group"]["Outdoor"]["pck"] == pytest.approx(50.0)
-    assert "noGS" not in out["per_group"] and "TS3" not in out["per_group"]  # no frames there
-
-
-def test_pck_metric_rejects_bad_merged_groups() -> None:
-    with pytest.raises(ValueError, match=r"merged group 'GS' must list distinct group indices in \[0, 2\)"):
-        PCKMetric(2, merged_groups={"GS": [0, 2]})
+    assert out["per_group"]["Outdoor"]["auc"] == pytest.approx(100 * 5 / 31)
+    assert "noGS" not in out["per_group"]  # no frames there
 
 
 # ---------------------------------------------------------------- DistributedSampler padding

@@ -12,7 +12,7 @@ samples until every process has the same number, so those samples would be count
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from typing import Any
 
 import torch
@@ -142,11 +142,10 @@ class PoseErrorMetric(Metric):
 class PCKMetric(Metric):
     """MPI-INF-3DHP PCK and AUC (percent, 14 joints) and MPJPE (mm, all joints), overall and per scene.
 
-    Everything is frame-weighted (SPEC section 3): ``pck``, ``auc``, ``mpjpe`` over all frames counted,
-    and ``per_group`` {name: {"pck", "auc", "mpjpe", "n"}} for each group with samples. ``merged_groups``
-    adds frame-weighted unions of groups to that table, e.g. ``{"GS": [0, 1], "noGS": [2, 3],
-    "Outdoor": [4, 5]}`` when the groups are TS1..TS6. PCK counts errors strictly below ``threshold`` mm;
-    AUC averages PCK over 0, 5, ..., 150 mm.
+    Everything is frame-weighted (SPEC section 3): ``pck``, ``auc``, ``mpjpe`` over all frames counted
+    ("All"), and ``per_group`` {name: {"pck", "auc", "mpjpe", "n"}} for each group with samples; with the
+    3DHP scenes GS (TS1+TS2), noGS (TS3+TS4), Outdoor (TS5+TS6) as groups these are the paper's columns.
+    PCK counts errors strictly below ``threshold`` mm; AUC averages PCK over 0, 5, ..., 150 mm.
     """
 
     is_differentiable = False
@@ -154,23 +153,13 @@ class PCKMetric(Metric):
     full_state_update = False
 
     def __init__(self, num_groups: int, group_names: Sequence[str] | None = None, threshold: float = 150.0,
-                 scale: float = 1000.0, joints: Sequence[int] | None = None,
-                 merged_groups: Mapping[str, Sequence[int]] | None = None, **kwargs: Any) -> None:
+                 scale: float = 1000.0, joints: Sequence[int] | None = None, **kwargs: Any) -> None:
         super().__init__(**kwargs)
-        cls = type(self).__name__
         self.num_groups = num_groups
-        self.group_names = _group_names(cls, num_groups, group_names)
+        self.group_names = _group_names(type(self).__name__, num_groups, group_names)
         self.threshold = float(threshold)
         self.scale = float(scale)
         self.joints = None if joints is None else [int(j) for j in joints]
-        self.merged_groups = {str(k): [int(g) for g in v] for k, v in (merged_groups or {}).items()}
-        for name, members in self.merged_groups.items():
-            if name in self.group_names:
-                raise ValueError(f"{cls}: merged group '{name}' clashes with a group name {self.group_names}")
-            bad = [g for g in members if not 0 <= g < num_groups]
-            if not members or bad or len(set(members)) != len(members):
-                raise ValueError(f"{cls}: merged group '{name}' must list distinct group indices in "
-                                 f"[0, {num_groups}), got {members}")
         zeros = torch.zeros(num_groups, dtype=torch.float64)
         self.add_state("pck_sum", zeros.clone(), dist_reduce_fx="sum")
         self.add_state("auc_sum", zeros.clone(), dist_reduce_fx="sum")
@@ -191,30 +180,25 @@ class PCKMetric(Metric):
         self.mpjpe_sum = self.mpjpe_sum + _per_group_sum(mpjpe(pred, target), group, g)
         self.count = self.count + torch.bincount(group, minlength=g)
 
-    def _summary(self, rows: list[int]) -> dict[str, float | int]:
-        n = int(self.count[rows].sum())
-        return {
-            "pck": 100.0 * float(self.pck_sum[rows].sum()) / n,
-            "auc": 100.0 * float(self.auc_sum[rows].sum()) / n,
-            "mpjpe": float(self.mpjpe_sum[rows].sum()) / n,
-            "n": n,
-        }
-
     def compute(self) -> dict[str, Any]:
         """Frame-weighted PCK, AUC (percent) and MPJPE (mm), overall and per group; see the class docstring."""
         total = int(self.count.sum())
         if total == 0:
             raise RuntimeError(f"{type(self).__name__}.compute: no poses were counted (update was never "
                                "called, or every row was masked out)")
-        overall = self._summary(list(range(self.num_groups)))
-        per_group = {name: self._summary([g]) for g, name in enumerate(self.group_names) if self.count[g] > 0}
-        for name, members in self.merged_groups.items():
-            if int(self.count[members].sum()) > 0:
-                per_group[name] = self._summary(members)
+        n = self.count.to(torch.float64)
+        has = self.count > 0  # (G,)
+        group_pck = 100.0 * self.pck_sum[has] / n[has]  # (G',) percent
+        group_auc = 100.0 * self.auc_sum[has] / n[has]
+        group_mpjpe = self.mpjpe_sum[has] / n[has]  # (G',) mm
+        names = [name for name, h in zip(self.group_names, has.tolist()) if h]
         return {
-            "pck": torch.tensor(overall["pck"], dtype=torch.float64),
-            "auc": torch.tensor(overall["auc"], dtype=torch.float64),
-            "mpjpe": torch.tensor(overall["mpjpe"], dtype=torch.float64),
+            "pck": 100.0 * self.pck_sum.sum() / total,
+            "auc": 100.0 * self.auc_sum.sum() / total,
+            "mpjpe": self.mpjpe_sum.sum() / total,
             "n": torch.tensor(total),
-            "per_group": per_group,
+            "per_group": {
+                name: {"pck": float(p), "auc": float(a), "mpjpe": float(m), "n": int(c)}
+                for name, p, a, m, c in zip(names, group_pck, group_auc, group_mpjpe, self.count[has])
+            },
         }
