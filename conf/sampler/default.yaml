@@ -1,0 +1,10 @@
+# Multi-hypothesis DDIM refinement (SPEC 6). Every key is a keyword argument of
+# drpose.diffusion.refine, so callers pass the group as `refine(..., **cfg.sampler)`.
+sampler: ddim       # name in drpose.diffusion.SAMPLERS
+H: 10               # hypotheses per sample (independent noises sharing x and y_bar)
+K: 1                # DDIM steps (grid reversed(linspace(-1, T-1, K+1).int()))
+eta: 1.0            # DDIM stochasticity; 1 as in the paper
+flip: true          # flip test-time augmentation inside every step (2 refiner passes per step)
+seed: 0             # key of the counter-based noise (with the sample index, hypothesis and step)
+chunk_rows: 65536   # most rows per refiner call (both flip passes counted); bounds memory
+precision: fp32     # fp32 | bf16 (refiner under autocast, sampler state in fp32)
