@@ -1,0 +1,340 @@
+"""Users' 2D keypoints: COCO-17 -> H36M-17, file formats, missing-joint filling, normalisation."""
+
+from __future__ import annotations
+
+import json
+import pickle
+
+import numpy as np
+import pytest
+
+from drpose.inference import (
+    COCO17_NAMES,
+    coco17_to_h36m17,
+    fill_missing,
+    load_keypoints,
+    normalize_for_model,
+)
+
+# A hand-built person facing the camera (pixels); their left side is on the image's right.
+COCO_PERSON = {
+    "nose": (100, 140), "left_eye": (106, 130), "right_eye": (94, 130), "left_ear": (112, 134),
+    "right_ear": (88, 134), "left_shoulder": (130, 200), "right_shoulder": (70, 200),
+    "left_elbow": (140, 250), "right_elbow": (60, 250), "left_wrist": (145, 300), "right_wrist": (55, 300),
+    "left_hip": (120, 300), "right_hip": (80, 300), "left_knee": (118, 400), "right_knee": (82, 400),
+    "left_ankle": (116, 500), "right_ankle": (84, 500),
+}
+# The same person in H36M-17 order, derived by hand (docs/keypoints.md).
+H36M_EXPECTED = np.array([
+    (100, 300),  # Hip: midpoint of the hips
+    (80, 300), (82, 400), (84, 500),  # right leg
+    (120, 300), (118, 400), (116, 500),  # left leg
+    (100, 250),  # Spine: midpoint of Hip (100, 300) and Thorax (100, 200)
+    (100, 200),  # Thorax: midpoint of the shoulders
+    (100, 140),  # Neck/Nose: the nose
+    (100, 95),  # Head: eyes (100, 130) + 0.5 * ((100, 130) - (100, 200))
+    (130, 200), (140, 250), (145, 300),  # left arm
+    (70, 200), (60, 250), (55, 300),  # right arm
+], dtype=np.float64)
+COCO_CONF = 0.5 + 0.01 * np.arange(17)  # distinct per COCO joint: conf of COCO joint i is 0.5 + i / 100
+
+
+def coco_xy(shift: float = 0.0) -> np.ndarray:
+    return np.array([COCO_PERSON[name] for name in COCO17_NAMES], dtype=np.float64) + shift  # (17, 2)
+
+
+def coco_flat(shift: float = 0.0, third: np.ndarray = COCO_CONF) -> list[float]:
+    return np.concatenate([coco_xy(shift), np.asarray(third, dtype=np.float64)[:, None]], axis=1).ravel().tolist()
+
+
+# ----------------------------------------------------------------------------- COCO-17 -> H36M-17
+
+
+def test_coco_mapping_on_hand_built_skeleton() -> None:
+    xy, conf = coco17_to_h36m17(coco_xy()[None])
+    np.testing.assert_allclose(xy[0], H36M_EXPECTED, atol=1e-12)
+    np.testing.assert_array_equal(conf, np.ones((1, 17)))
+
+
+def test_coco_mapping_confidence_is_min_of_sources() -> None:
+    _, conf = coco17_to_h36m17(coco_xy()[None], COCO_CONF[None])
+    c = dict(zip(COCO17_NAMES, COCO_CONF))
+    assert conf[0, 0] == pytest.approx(min(c["left_hip"], c["right_hip"]))  # Hip
+    assert conf[0, 1] == pytest.approx(c["right_hip"])  # RHip taken directly
+    assert conf[0, 7] == pytest.approx(min(c["left_hip"], c["right_hip"], c["left_shoulder"], c["right_shoulder"]))
+    assert conf[0, 8] == pytest.approx(min(c["left_shoulder"], c["right_shoulder"]))  # Thorax
+    assert conf[0, 9] == pytest.approx(c["nose"])
+    assert conf[0, 10] == pytest.approx(min(c["left_eye"], c["right_eye"], c["left_shoulder"], c["right_shoulder"]))
+    assert conf[0, 16] == pytest.approx(c["right_wrist"])
+
+
+def test_coco_mapping_nan_source_stays_local() -> None:
+    kp = coco_xy()[None].copy()
+    conf = np.ones((1, 17))
+    kp[0, COCO17_NAMES.index("left_eye")] = np.nan
+    conf[0, COCO17_NAMES.index("left_eye")] = np.nan
+    xy, out_conf = coco17_to_h36m17(kp, conf)
+    assert np.isnan(xy[0, 10]).all() and np.isnan(out_conf[0, 10])  # only Head uses the eyes
+    others = [j for j in range(17) if j != 10]
+    np.testing.assert_allclose(xy[0, others], H36M_EXPECTED[others])
+    np.testing.assert_array_equal(out_conf[0, others], 1.0)
+
+
+def test_coco_mapping_rejects_wrong_shape() -> None:
+    with pytest.raises(ValueError, match=r"\(N, 17, 2\), found \(2, 18, 2\)"):
+        coco17_to_h36m17(np.zeros((2, 18, 2)))
+
+
+# ----------------------------------------------------------------------------- file formats
+
+
+def write_json(tmp_path, obj, name="kp.json"):
+    path = tmp_path / name
+    path.write_text(json.dumps(obj))
+    return path
+
+
+def test_json_records_pick_best_person_and_sort_frames(tmp_path) -> None:
+    records = [
+        {"image_id": 1, "keypoints": coco_flat(shift=10.0), "score": 0.8},
+        {"image_id": 0, "keypoints": coco_flat(shift=1000.0), "score": 0.4},  # a weaker second person
+        {"image_id": 0, "keypoints": coco_flat(), "score": 0.9},
+    ]
+    kp = load_keypoints(write_json(tmp_path, records), width=1000, height=800)
+    assert kp.frame_ids == [0, 1] and kp.source_layout == "coco17"
+    assert (kp.width, kp.height) == (1000, 800)
+    np.testing.assert_allclose(kp.xy[0], H36M_EXPECTED)
+    np.testing.assert_allclose(kp.xy[1], H36M_EXPECTED + 10.0)
+    assert kp.conf[0, 0] == pytest.approx(min(COCO_CONF[11], COCO_CONF[12]))
+    assert kp.intrinsics is None
+
+
+def test_json_records_without_frame_key_are_one_per_frame(tmp_path) -> None:
+    records = [{"keypoints": coco_flat(shift=s)} for s in (0.0, 5.0, 7.0)]
+    kp = load_keypoints(write_json(tmp_path, records), width=300, height=600)
+    assert kp.frame_ids == [0, 1, 2]
+    np.testing.assert_allclose(kp.xy[:, 8], [[100, 200], [105, 205], [107, 207]])  # Thorax
+
+
+def test_json_coco_dict_with_images_and_visibility_flags(tmp_path) -> None:
+    flags = np.full(17, 2.0)
+    flags[COCO17_NAMES.index("left_wrist")] = 0  # unlabelled: COCO writes x = y = 0
+    flags[COCO17_NAMES.index("right_knee")] = 1  # labelled but occluded
+    flat = np.asarray(coco_flat(third=flags)).reshape(17, 3)
+    flat[COCO17_NAMES.index("left_wrist"), :2] = 0.0
+    data = {
+        "images": [{"id": 7, "width": 640, "height": 480}, {"id": 8, "width": 640, "height": 480},
+                   {"id": 9, "width": 640, "height": 480}],
+        "annotations": [{"image_id": 7, "keypoints": flat.ravel().tolist()},
+                        {"image_id": 9, "keypoints": coco_flat(shift=2.0, third=np.full(17, 2))}],
+        "categories": [{"id": 1, "name": "person"}],
+    }
+    kp = load_keypoints(write_json(tmp_path, data))
+    assert (kp.width, kp.height) == (640, 480) and kp.frame_ids == [7, 8, 9]
+    assert kp.conf[0, 13] == 0.0  # LWrist unlabelled
+    assert kp.conf[0, 2] == 1.0  # RKnee occluded but labelled
+    assert kp.conf[0, 0] == 1.0
+    np.testing.assert_array_equal(kp.conf[1], 0.0)  # image 8 has no person
+    np.testing.assert_array_equal(kp.xy[1], 0.0)
+    np.testing.assert_allclose(kp.xy[2], H36M_EXPECTED + 2.0)
+
+
+def test_json_dict_with_arrays_layout_and_intrinsics(tmp_path) -> None:
+    pts = np.concatenate([H36M_EXPECTED, np.full((17, 1), 0.7)], axis=1)[None].repeat(2, axis=0)  # (2, 17, 3)
+    data = {"width": 640, "height": 480, "layout": "h36m17", "keypoints": pts.tolist(), "frame_ids": ["a", "b"],
+            "intrinsics": {"focal_length": 1000.0, "center": [480.0, 120.0]}}
+    kp = load_keypoints(write_json(tmp_path, data))
+    np.testing.assert_allclose(kp.xy, pts[..., :2])
+    np.testing.assert_allclose(kp.conf, 0.7)
+    assert kp.frame_ids == ["a", "b"] and kp.source_layout == "h36m17"
+    assert kp.intrinsics.focal_length == (1000.0, 1000.0)
+    # f * 2 / w = 1000 * 2 / 640; c: 480 / 640 * 2 - 1 = 0.5, 120 / 640 * 2 - 480 / 640 = -0.375
+    np.testing.assert_allclose(kp.intrinsics.camera_vector(640, 480), [3.125, 3.125, 0.5, -0.375, 0, 0, 0, 0, 0])
+
+
+def test_npy_with_arguments(tmp_path) -> None:
+    arr = H36M_EXPECTED[None].repeat(3, axis=0)  # (3, 17, 2)
+    np.save(tmp_path / "kp.npy", arr)
+    kp = load_keypoints(tmp_path / "kp.npy", layout="h36m17", width=1000, height=1000)
+    np.testing.assert_allclose(kp.xy, arr)
+    np.testing.assert_array_equal(kp.conf, 1.0)
+    assert kp.frame_ids == [0, 1, 2]
+
+
+def test_npz_with_metadata_converts_coco(tmp_path) -> None:
+    pts = np.concatenate([coco_xy(), COCO_CONF[:, None]], axis=1)[None].repeat(2, axis=0)  # (2, 17, 3)
+    np.savez(tmp_path / "kp.npz", keypoints=pts, width=1280, height=720, layout="coco17",
+             frame_ids=np.array([10, 11]), focal_length=np.array([900.0, 910.0]), center=np.array([640.0, 360.0]))
+    kp = load_keypoints(tmp_path / "kp.npz")
+    np.testing.assert_allclose(kp.xy[1], H36M_EXPECTED)
+    assert kp.conf[1, 9] == pytest.approx(COCO_CONF[0])
+    assert (kp.width, kp.height, kp.frame_ids) == (1280, 720, [10, 11])
+    assert kp.intrinsics.focal_length == (900.0, 910.0)
+
+
+def test_npz_single_unnamed_array(tmp_path) -> None:
+    np.savez(tmp_path / "kp.npz", H36M_EXPECTED[None])
+    kp = load_keypoints(tmp_path / "kp.npz", layout="h36m17", width=200, height=600)
+    np.testing.assert_allclose(kp.xy[0], H36M_EXPECTED)
+
+
+def test_nan_allowed_only_for_missing_joints(tmp_path) -> None:
+    pts = np.concatenate([H36M_EXPECTED, np.ones((17, 1))], axis=1)[None].repeat(2, axis=0)
+    pts[1, 5, :2] = np.nan
+    pts[1, 5, 2] = 0.0  # marked missing: accepted, stored as xy 0, conf 0
+    np.save(tmp_path / "ok.npy", pts)
+    kp = load_keypoints(tmp_path / "ok.npy", layout="h36m17", width=10, height=10)
+    assert kp.conf[1, 5] == 0.0 and not np.isnan(kp.xy).any()
+    pts[1, 5, 2] = 0.9
+    np.save(tmp_path / "bad.npy", pts)
+    with pytest.raises(ValueError, match=r"bad\.npy.*frame 1, joint 5 \(LKnee\).*nan.*confidence 0\.9"):
+        load_keypoints(tmp_path / "bad.npy", layout="h36m17", width=10, height=10)
+
+
+# ----------------------------------------------------------------------------- errors
+
+
+def test_error_ambiguous_layout_for_bare_array(tmp_path) -> None:
+    np.save(tmp_path / "kp.npy", np.zeros((2, 17, 2)))
+    with pytest.raises(ValueError, match=r"kp\.npy: cannot tell the joint layout.*layout='coco17'"):
+        load_keypoints(tmp_path / "kp.npy", width=10, height=10)
+
+
+def test_error_wrong_joint_count(tmp_path) -> None:
+    np.save(tmp_path / "kp.npy", np.zeros((4, 18, 2)))
+    with pytest.raises(ValueError, match=r"shape \(4, 18, 2\); expected \(N, 17, 2\) or \(N, 17, 3\)"):
+        load_keypoints(tmp_path / "kp.npy", layout="coco17", width=10, height=10)
+
+
+def test_error_unknown_layout_names(tmp_path) -> None:
+    np.save(tmp_path / "kp.npy", np.zeros((1, 17, 2)))
+    with pytest.raises(ValueError, match=r"unknown layout 'openpose'; expected one of \('auto', 'coco17', 'h36m17'\)"):
+        load_keypoints(tmp_path / "kp.npy", layout="openpose")
+    path = write_json(tmp_path, {"width": 9, "height": 9, "layout": "body25", "keypoints": [H36M_EXPECTED.tolist()]})
+    with pytest.raises(ValueError, match=r"unknown 'layout' entry 'body25'"):
+        load_keypoints(path)
+
+
+def test_error_layout_conflict(tmp_path) -> None:
+    np.savez(tmp_path / "kp.npz", keypoints=np.zeros((1, 17, 2)), layout="h36m17")
+    with pytest.raises(ValueError, match=r"declares layout 'h36m17' but layout='coco17'"):
+        load_keypoints(tmp_path / "kp.npz", layout="coco17", width=10, height=10)
+
+
+def test_error_missing_and_conflicting_size(tmp_path) -> None:
+    path = write_json(tmp_path, [{"image_id": 0, "keypoints": coco_flat()}])
+    with pytest.raises(ValueError, match=r"kp\.json: image width is unknown.*width= argument"):
+        load_keypoints(path, height=480)
+    path = write_json(tmp_path, {"width": 1000, "height": 1000, "keypoints": [coco_flat()]}, "sized.json")
+    with pytest.raises(ValueError, match=r"conflicting image widths: 1000 \(from the file\), 640 \(from the width"):
+        load_keypoints(path, width=640)
+    with pytest.raises(ValueError, match=r"height from the height argument must be a positive integer, found -5"):
+        load_keypoints(path, height=-5)
+
+
+def test_error_bad_record(tmp_path) -> None:
+    path = write_json(tmp_path, [{"image_id": 0, "keypoints": coco_flat()[:50]}])
+    with pytest.raises(ValueError, match=r"record 0: 'keypoints' must be a flat list of 51 values.*found 50 values"):
+        load_keypoints(path, width=10, height=10)
+    path = write_json(tmp_path, {"images": [{"id": 1}], "annotations": [{"image_id": 2, "keypoints": coco_flat()}]})
+    with pytest.raises(ValueError, match=r"image ids \[2\] not in 'images'"):
+        load_keypoints(path, width=10, height=10)
+
+
+def test_error_npz_contents(tmp_path) -> None:
+    np.savez(tmp_path / "kp.npz", keypoints=np.zeros((1, 17, 2)), widht=10)
+    with pytest.raises(ValueError, match=r"has arrays \['keypoints', 'widht'\]; expected 'keypoints'"):
+        load_keypoints(tmp_path / "kp.npz", layout="h36m17", width=10, height=10)
+    np.save(tmp_path / "obj.npy", np.array([{"keypoints": 1}], dtype=object), allow_pickle=True)
+    with pytest.raises(ValueError, match=r"obj\.npy holds pickled Python objects"):
+        load_keypoints(tmp_path / "obj.npy")
+    (tmp_path / "kp.pkl").write_bytes(pickle.dumps([1]))
+    with pytest.raises(ValueError, match=r"unsupported extension '\.pkl'"):
+        load_keypoints(tmp_path / "kp.pkl")
+
+
+# ----------------------------------------------------------------------------- missing joints
+
+
+def sequence(n: int) -> np.ndarray:
+    """(n, 17, 2) with joint j at frame t = (10 t + j, -3 t + 2 j): linear in time, known values."""
+    t = np.arange(n, dtype=np.float64)[:, None]
+    j = np.arange(17, dtype=np.float64)[None, :]
+    return np.stack([10 * t + j, -3 * t + 2 * j], axis=-1)
+
+
+def test_fill_interpolates_midpoint() -> None:
+    kp = sequence(3)
+    kp[1, 5] = (999.0, 999.0)  # a bad detection, flagged by its confidence
+    conf = np.ones((3, 17))
+    conf[1, 5] = 0.1
+    out = fill_missing(kp, conf)
+    np.testing.assert_allclose(out.xy[1, 5], (kp[0, 5] + kp[2, 5]) / 2)  # (15, 7)
+    np.testing.assert_allclose(out.xy[1, 5], (15.0, 7.0))
+    assert out.missing.sum() == 1 and out.missing[1, 5]
+    assert out.valid.all()
+
+
+def test_fill_edges_hold_nearest_valid_and_nan_is_missing() -> None:
+    kp = sequence(4)
+    conf = np.ones((4, 17))
+    conf[0, 3] = np.nan
+    conf[1, 3] = 0.0
+    conf[3, 3] = 0.29  # below the default threshold 0.3
+    conf[2, 4] = 0.3  # exactly at the threshold: kept
+    out = fill_missing(kp, conf)
+    np.testing.assert_allclose(out.xy[[0, 1, 3], 3], kp[[2, 2, 2], 3])
+    assert not out.missing[2, 4]
+    np.testing.assert_allclose(out.xy[:, 4], kp[:, 4])
+
+
+def test_fill_uses_times() -> None:
+    kp = sequence(3)
+    kp[2] = kp[1] + 30.0  # frame 2 is three time units after frame 1 at the same speed
+    conf = np.ones((3, 17))
+    conf[1, 0] = 0.0
+    out = fill_missing(kp, conf, times=np.array([0.0, 1.0, 4.0]))
+    np.testing.assert_allclose(out.xy[1, 0], kp[0, 0] + (kp[2, 0] - kp[0, 0]) / 4)
+
+
+def test_fill_flags_frames_with_too_many_missing_joints() -> None:
+    conf = np.ones((4, 17))
+    conf[0, :8] = 0.0  # 8 / 17 = 47% missing: still valid
+    conf[2, :9] = 0.0  # 9 / 17 = 53% missing: invalid, but still filled
+    out = fill_missing(sequence(4), conf)
+    np.testing.assert_array_equal(out.valid, [True, True, False, True])
+    np.testing.assert_allclose(out.xy[2], sequence(4)[2])  # between full frames 1 and 3, linear data: exact
+    assert not fill_missing(sequence(4), conf, max_missing_share=0.4).valid[0]
+
+
+def test_fill_joint_missing_everywhere_invalidates_all_frames() -> None:
+    conf = np.ones((2, 17))
+    conf[:, 10] = 0.0
+    out = fill_missing(sequence(2), conf)
+    assert not out.valid.any()
+    assert out.missing[:, 10].all()
+
+
+def test_fill_errors() -> None:
+    with pytest.raises(ValueError, match=r"conf must have shape \(2, 17\), found \(2, 16\)"):
+        fill_missing(sequence(2), np.ones((2, 16)))
+    with pytest.raises(ValueError, match="strictly increasing"):
+        fill_missing(sequence(2), np.ones((2, 17)), times=np.array([1.0, 1.0]))
+
+
+# ----------------------------------------------------------------------------- normalisation
+
+
+def test_normalize_for_model() -> None:
+    kp = np.zeros((1, 17, 2))
+    kp[0, 0] = (500, 500)  # image centre of a 1000 x 1000 image -> (0, 0)
+    kp[0, 1] = (1000, 0)  # top-right corner -> (1, -1)
+    out = normalize_for_model(kp, 1000, 1000)
+    assert out.dtype == np.float32
+    np.testing.assert_allclose(out[0, :2], [[0, 0], [1, -1]])
+    wide = normalize_for_model(np.full((17, 2), (0.0, 250.0)), 1000, 500)  # X / w * 2 - [1, h / w]
+    np.testing.assert_allclose(wide[0], (-1.0, 0.0))
+    with pytest.raises(ValueError, match=r"expected shape \(\.\.\., 17, 2\), found \(17, 3\)"):
+        normalize_for_model(np.zeros((17, 3)), 10, 10)
+    with pytest.raises(ValueError, match="height must be a positive number, found 0"):
+        normalize_for_model(np.zeros((17, 2)), 10, 0)
