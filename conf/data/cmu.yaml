@@ -1,0 +1,20 @@
+# CMU motion capture seen by the Human3.6M cameras (data/cmu/README.md): split from the README.
+_target_: drpose.data.cmu.CMUDataModule
+root: ${paths.data_dir}/cmu
+file_3d: data_3d_cmu.npz
+file_2d: data_2d_cmu_{keypoints}.npz     # {keypoints} is filled in by the DataModule
+keypoints: detector                      # detector | gt
+camera_file: cameras.json                # relative to root
+units: mm
+skip_actions: []                         # "Subject/Action" entries
+val_clip_every: 6                        # 9 of the 71 training clips (11% of frames) are validation
+train_subjects: [CMU35, CMU49, CMU02-cc, CMU05-cc, CMU06-cc]
+val_subjects: []
+test_subjects: [CMU01, CMU11, CMU01-cc]
+batch_size: 512
+eval_batch_size: null
+num_workers: 0
+flip_train: true
+stride: 1
+test_stride: 1
+limit: null

@@ -1,0 +1,103 @@
+"""Shared checks for pose files given by the user: every message names the file, the key and what was wrong.
+
+All content problems raise :class:`PoseDataError` (a ``ValueError``); a missing file raises
+``FileNotFoundError``. ``where`` arguments are human-readable locations such as
+``"data_3d_h36m.npz: positions_3d['S1']['Walking']"``.
+"""
+
+from __future__ import annotations
+
+import zipfile
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+
+class PoseDataError(ValueError):
+    """A pose file or a data option does not hold what drpose expects."""
+
+
+def require_file(path: str | Path, what: str) -> Path:
+    """``path`` as a Path if it is an existing file, else ``FileNotFoundError`` naming ``what``."""
+    path = Path(path)
+    if not path.is_file():
+        hint = " (it is a directory)" if path.is_dir() else ""
+        raise FileNotFoundError(f"{what} not found: {path}{hint}")
+    return path
+
+
+def load_npz(
+    path: str | Path, keys: Sequence[str], what: str, optional: Sequence[str] = ()
+) -> dict[str, Any]:
+    """Read entries of a user-given ``.npz``; pickled dicts (VideoPose3D layout) are unwrapped.
+
+    Every key in ``keys`` must be present; keys in ``optional`` are returned when present.
+    ``allow_pickle=True`` is needed by the VideoPose3D layout: only call this on paths the user gave.
+    """
+    path = require_file(path, what)
+    # Checked first so that np.load never falls back to unpickling a bare file.
+    if not zipfile.is_zipfile(path):
+        raise PoseDataError(f"{what} {path} is not a valid .npz archive (not a zip file)")
+    try:
+        archive = np.load(path, allow_pickle=True)
+    except (zipfile.BadZipFile, OSError, ValueError, EOFError) as err:
+        raise PoseDataError(f"{what} {path} is not a valid .npz archive: {err}") from err
+    with archive:
+        missing = [k for k in keys if k not in archive.files]
+        if missing:
+            raise PoseDataError(f"{what} {path} has no key '{missing[0]}' (found: {sorted(archive.files)})")
+        values = {k: archive[k] for k in (*keys, *optional) if k in archive.files}
+    return {k: v.item() if v.dtype == object and v.shape == () else v for k, v in values.items()}
+
+
+def require_mapping(value: Any, where: str, expected: str) -> Mapping:
+    """``value`` if it is a dict-like, else an error saying what ``where`` should hold."""
+    if not isinstance(value, Mapping):
+        raise PoseDataError(f"{where}: expected {expected}, found {type(value).__name__}")
+    return value
+
+
+def require_keys(mapping: Mapping, keys: Iterable[str], where: str) -> None:
+    """Every key in ``keys`` is present in ``mapping``."""
+    missing = [k for k in keys if k not in mapping]
+    if missing:
+        raise PoseDataError(f"{where}: missing key(s) {missing} (found: {sorted(map(str, mapping))})")
+
+
+def require_known(names: Iterable[str], available: Iterable[str], what: str, where: str) -> None:
+    """Every requested name is available; the error lists the available ones."""
+    available = list(available)
+    unknown = [n for n in names if n not in available]
+    if unknown:
+        plural = "s" if len(unknown) > 1 else ""
+        raise PoseDataError(
+            f"unknown {what}{plural} {unknown} in {where}; available: {sorted(map(str, available))}"
+        )
+
+
+def check_pose_array(
+    value: Any, where: str, joints: Sequence[int], coords: int
+) -> np.ndarray:
+    """A finite float array of shape (frames, J, coords) with J in ``joints``."""
+    arr = np.asarray(value)
+    if arr.dtype == object or not np.issubdtype(arr.dtype, np.number):
+        raise PoseDataError(f"{where}: expected a numeric array, found dtype {arr.dtype}")
+    allowed = " or ".join(str(j) for j in joints)
+    if arr.ndim != 3 or arr.shape[1] not in joints or arr.shape[2] != coords:
+        raise PoseDataError(
+            f"{where}: expected shape (frames, {allowed}, {coords}), found {tuple(arr.shape)}"
+        )
+    check_finite(arr, where)
+    return arr
+
+
+def check_finite(arr: np.ndarray, where: str) -> None:
+    """No NaN or inf; the error gives the count and the first bad frame (leading axis)."""
+    bad = ~np.isfinite(arr)
+    if bad.any():
+        first = int(np.argwhere(bad)[0][0])
+        raise PoseDataError(
+            f"{where}: {int(bad.sum())} non-finite values (NaN/inf), first at frame {first}"
+        )
