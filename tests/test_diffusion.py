@@ -223,7 +223,8 @@ def test_noise_invariances():
     assert torch.equal(a[1, 7], row_noise(3, torch.tensor([123456789]), torch.tensor([7]), 2)[0])
     assert not torch.equal(a, hypothesis_noise(4, ids, 10, 2))  # seed matters
     assert a.shape == (4, 10, 17, 3) and a.dtype == torch.float32
-    with pytest.raises(ValueError, match=r"sample_ids must be a 1-D int64 tensor, got shape \(4,\) dtype torch.float32"):
+    msg = r"sample_ids must be a 1-D int64 tensor, got shape \(4,\) dtype torch.float32"
+    with pytest.raises(ValueError, match=msg):
         hypothesis_noise(0, ids.float(), 1, 0)
 
 
@@ -380,7 +381,8 @@ def test_refine_input_errors(diffusion, mlp):
         refine(mlp, x, random_poses(3, 0), diffusion, H=1, K=1)
     with pytest.raises(ValueError, match=r"x must have shape \(B, 17, 2\), got \(2, 16, 2\)"):
         refine(mlp, x[:, :16], y_bar, diffusion, H=1, K=1)
-    with pytest.raises(ValueError, match=r"sample_ids must be a \(2,\) int64 tensor, got shape \(2,\) dtype torch.int32"):
+    msg = r"sample_ids must be a \(2,\) int64 tensor, got shape \(2,\) dtype torch.int32"
+    with pytest.raises(ValueError, match=msg):
         refine(mlp, x, y_bar, diffusion, H=1, K=1, sample_ids=torch.tensor([0, 1], dtype=torch.int32))
     with pytest.raises(KeyError, match=r"unknown sampler 'euler'; available: \['ddim'\]"):
         refine(mlp, x, y_bar, diffusion, H=1, K=1, sampler="euler")

@@ -57,7 +57,9 @@ def _check_inputs(
     if y_bar.shape != (B, NUM_JOINTS, 3):
         raise ValueError(f"refine: y_bar must have shape ({B}, {NUM_JOINTS}, 3) like x, got {tuple(y_bar.shape)}")
     if y_bar_flipped is not None and y_bar_flipped.shape != y_bar.shape:
-        raise ValueError(f"refine: y_bar_flipped must have shape {tuple(y_bar.shape)}, got {tuple(y_bar_flipped.shape)}")
+        raise ValueError(
+            f"refine: y_bar_flipped must have shape {tuple(y_bar.shape)}, got {tuple(y_bar_flipped.shape)}"
+        )
     if sample_ids is None:
         return torch.arange(B, dtype=torch.int64, device=x.device)
     if sample_ids.shape != (B,) or sample_ids.dtype != torch.int64:
