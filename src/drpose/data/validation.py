@@ -78,9 +78,12 @@ def require_known(names: Iterable[str], available: Iterable[str], what: str, whe
 
 
 def check_pose_array(
-    value: Any, where: str, joints: Sequence[int], coords: int
+    value: Any, where: str, joints: Sequence[int], coords: int, frames: np.ndarray | None = None
 ) -> np.ndarray:
-    """A finite float array of shape (frames, J, coords) with J in ``joints``."""
+    """A finite float array of shape (frames, J, coords) with J in ``joints``.
+
+    ``frames`` gives the file's frame number of each row when ``value`` is a selection of frames.
+    """
     arr = np.asarray(value)
     if arr.dtype == object or not np.issubdtype(arr.dtype, np.number):
         raise PoseDataError(f"{where}: expected a numeric array, found dtype {arr.dtype}")
@@ -89,15 +92,16 @@ def check_pose_array(
         raise PoseDataError(
             f"{where}: expected shape (frames, {allowed}, {coords}), found {tuple(arr.shape)}"
         )
-    check_finite(arr, where)
+    check_finite(arr, where, frames)
     return arr
 
 
-def check_finite(arr: np.ndarray, where: str) -> None:
-    """No NaN or inf; the error gives the count and the first bad frame (leading axis)."""
+def check_finite(arr: np.ndarray, where: str, frames: np.ndarray | None = None) -> None:
+    """No NaN or inf; the error gives the count and the first bad frame (leading axis, or ``frames``)."""
     bad = ~np.isfinite(arr)
     if bad.any():
         first = int(np.argwhere(bad)[0][0])
+        first = first if frames is None else int(frames[first])
         raise PoseDataError(
             f"{where}: {int(bad.sum())} non-finite values (NaN/inf), first at frame {first}"
         )
