@@ -149,5 +149,6 @@ def test_errors_name_file_and_key(tmp_path, test_file):
     bad["data_2d"] = bad["data_2d"].copy()
     bad["data_2d"][2, 5, 0] = np.nan  # a valid frame
     np.savez(tmp_path / "nan.npz", data={"TS1": bad})
-    with pytest.raises(PoseDataError, match=r"data\['TS1'\]\['data_2d'\] \(valid frames\): 1 non-finite .*first at frame 2"):
+    with pytest.raises(PoseDataError, match=r"data\['TS1'\]\['data_2d'\] \(valid frames\): 1 non-finite "
+                                            r".*first at frame 2"):
         read_3dhp_test(tmp_path / "nan.npz", ["TS1"])

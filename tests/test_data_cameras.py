@@ -49,7 +49,9 @@ def test_normalisation_hand_computed():
 
 
 def test_intrinsic_vector_hand_computed(cameras):
-    cam = cameras["S1"][0]  # f = (1145.0494, 1143.7811), c = (512.5415, 515.4515), 1000 x 1002: f * 2 / w, c / w * 2 - [1, h / w]
+    # S1 camera 0: f = (1145.0494, 1143.7811), c = (512.5415, 515.4515) px, 1000 x 1002;
+    # expected f * 2 / w and c / w * 2 - [1, h / w].
+    cam = cameras["S1"][0]
     vec = cam.intrinsic_vector()
     assert vec.shape == (9,)
     np.testing.assert_allclose(vec[:2], [2.2900988, 2.2875623], atol=1e-6)
