@@ -56,6 +56,12 @@ def test_coco_mapping_on_hand_built_skeleton() -> None:
     np.testing.assert_array_equal(conf, np.ones((1, 17)))
 
 
+def test_coco_mapping_commutes_with_image_similarity() -> None:
+    kp = coco_xy()[None]
+    moved, _ = coco17_to_h36m17(kp * 2.5 + np.array([30.0, -7.0]))  # scale the image, then shift it
+    np.testing.assert_allclose(moved[0], H36M_EXPECTED * 2.5 + np.array([30.0, -7.0]), atol=1e-9)
+
+
 def test_coco_mapping_confidence_is_min_of_sources() -> None:
     _, conf = coco17_to_h36m17(coco_xy()[None], COCO_CONF[None])
     c = dict(zip(COCO17_NAMES, COCO_CONF))
@@ -238,6 +244,10 @@ def test_error_bad_record(tmp_path) -> None:
         load_keypoints(path, width=10, height=10)
     path = write_json(tmp_path, {"images": [{"id": 1}], "annotations": [{"image_id": 2, "keypoints": coco_flat()}]})
     with pytest.raises(ValueError, match=r"image ids \[2\] not in 'images'"):
+        load_keypoints(path, width=10, height=10)
+    path = write_json(tmp_path, {"images": [{"id": 1}, {"id": 1}], "annotations": [{"image_id": 1,
+                                                                                   "keypoints": coco_flat()}]})
+    with pytest.raises(ValueError, match=r"'images' ids must be unique integers or strings, found repeated ids"):
         load_keypoints(path, width=10, height=10)
 
 

@@ -471,6 +471,11 @@ def _image_ids(path: Path, images: Any, sizes: list[tuple[str, str, Any]]) -> li
     """Ids of a COCO ``images`` list; their width/height go into ``sizes``."""
     if not isinstance(images, list) or not all(isinstance(im, dict) and "id" in im for im in images):
         raise ValueError(f"keypoint file {path}: 'images' must be a list of dicts with an 'id'")
+    ids = [im["id"] for im in images]
+    bad = [i for i in ids if isinstance(i, bool) or not isinstance(i, (numbers.Integral, str))]
+    if bad or len(set(ids)) != len(ids):
+        found = f"ids {bad[:3]!r}" if bad else "repeated ids"
+        raise ValueError(f"keypoint file {path}: 'images' ids must be unique integers or strings, found {found}")
     for im in images:
         sizes += [(f"image {im['id']!r}", k, im[k]) for k in ("width", "height") if k in im]
-    return [im["id"] for im in images]
+    return ids
