@@ -1,0 +1,101 @@
+"""Building blocks shared by the networks; all take joint-major tensors ``(J, B, C)`` (see graph.py)."""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from drpose.data.skeleton import NUM_JOINTS
+
+
+class DropPath(nn.Module):
+    """Stochastic depth: drop a residual branch for whole samples (batch axis 1 of (J, B, C))."""
+
+    def __init__(self, p: float = 0.0) -> None:
+        super().__init__()
+        if not 0.0 <= p < 1.0:
+            raise ValueError(f"DropPath: p must be in [0, 1), got {p}")
+        self.p = p
+
+    def forward(self, x: Tensor) -> Tensor:
+        if not self.training or self.p == 0.0:
+            return x
+        keep = x.new_empty(1, x.shape[1], *([1] * (x.dim() - 2))).bernoulli_(1.0 - self.p)
+        return x * keep.div_(1.0 - self.p)
+
+    def extra_repr(self) -> str:
+        return f"p={self.p}"
+
+
+class FeedForward(nn.Sequential):
+    """``Linear -> act -> Dropout -> Linear -> Dropout`` (the ViT/timm MLP)."""
+
+    def __init__(
+        self, dim: int, hidden: int, out: int | None = None, act: type[nn.Module] = nn.GELU, drop: float = 0.0
+    ) -> None:
+        super().__init__(
+            nn.Linear(dim, hidden), act(), nn.Dropout(drop), nn.Linear(hidden, out or dim), nn.Dropout(drop)
+        )
+
+
+class JointBatchNorm(nn.BatchNorm1d):
+    """BatchNorm over channels, statistics over joints and samples (BatchNorm2d on (B, C, 1, J))."""
+
+    def forward(self, x: Tensor) -> Tensor:  # (J, B, C)
+        return super().forward(x.reshape(-1, x.shape[-1])).view_as(x)
+
+
+class JointSelfAttention(nn.Module):
+    """Multi-head self-attention across joints with ``F.scaled_dot_product_attention``."""
+
+    def __init__(
+        self, dim: int, num_heads: int, qkv_bias: bool = True, attn_drop: float = 0.0, proj_drop: float = 0.0
+    ) -> None:
+        super().__init__()
+        if dim % num_heads:
+            raise ValueError(f"JointSelfAttention: dim {dim} is not divisible by num_heads {num_heads}")
+        self.num_heads = num_heads
+        self.attn_drop = attn_drop
+        self.qkv = nn.Linear(dim, 3 * dim, bias=qkv_bias)
+        self.proj = nn.Linear(dim, dim)
+        self.proj_drop = nn.Dropout(proj_drop)
+
+    def forward(self, x: Tensor) -> Tensor:
+        j, b, c = x.shape
+        qkv = self.qkv(x).view(j, b, 3, self.num_heads, c // self.num_heads)
+        q, k, v = qkv.permute(2, 1, 3, 0, 4).unbind(0)  # each (B, H, J, d)
+        out = F.scaled_dot_product_attention(q, k, v, dropout_p=self.attn_drop if self.training else 0.0)
+        out = out.permute(2, 0, 1, 3).reshape(j, b, c)  # (J, B, C)
+        return self.proj_drop(self.proj(out))
+
+
+def modulate(x: Tensor, shift: Tensor, scale: Tensor) -> Tensor:
+    """DiT adaLN modulation ``x * (1 + scale) + shift``."""
+    return torch.addcmul(shift, x, scale + 1.0)
+
+
+def gated_residual(x: Tensor, gate: Tensor, branch: Tensor) -> Tensor:
+    """DiT gated residual ``x + gate * branch``."""
+    return torch.addcmul(x, gate, branch)
+
+
+def sinusoidal_embedding(t: Tensor, dim: int) -> Tensor:
+    """Transformer timestep embedding ``[sin(t w), cos(t w)]``, ``w_i = 10000^(-i / (dim/2 - 1))``: (B, dim)."""
+    half = dim // 2
+    freqs = torch.exp(torch.arange(half, device=t.device, dtype=torch.float32) * (-math.log(10000.0) / (half - 1)))
+    angles = t.to(torch.float32).unsqueeze(-1) * freqs  # (B, dim/2)
+    return torch.cat([angles.sin(), angles.cos()], dim=-1)
+
+
+def check_pose_2d(x: Tensor, where: str) -> None:
+    """Raise a clear error unless ``x`` is a (B, 17, 2) batch of 2D poses."""
+    if x.dim() != 3 or tuple(x.shape[1:]) != (NUM_JOINTS, 2):
+        raise ValueError(f"{where}.forward: x expected shape (B, {NUM_JOINTS}, 2), got {tuple(x.shape)}")
+
+
+def zero_root(pose: Tensor) -> Tensor:
+    """The pose (B, 17, C) with joint 0 replaced by exact zeros."""
+    return F.pad(pose[:, 1:], (0, 0, 1, 0))

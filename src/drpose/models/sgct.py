@@ -1,0 +1,179 @@
+"""The DRPose refiner: SGCT (GraFormer-style graph transformer, DiT-conditioned) with the PRM gate (SPEC 5).
+
+``forward(y_t, y_bar, x, t) -> y0_hat`` (x0-prediction). Hidden state is joint-major (J, B, C).
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from drpose.data.skeleton import NUM_JOINTS
+from drpose.models.graph import bone_adjacency, chebyshev_basis, graph_conv, mix_joints, sym_normalize
+from drpose.models.layers import JointSelfAttention, gated_residual, modulate, sinusoidal_embedding
+from drpose.models.registry import register_refiner
+
+PRM_GATES = ("xy", "xyz")
+
+
+class ChebConv(nn.Module):
+    """Chebyshev graph convolution ``sum_k T_k X W_k + b`` on the skeleton (SPEC 5: K=2, 3 terms)."""
+
+    def __init__(self, in_dim: int, out_dim: int, order: int = 2) -> None:
+        super().__init__()
+        basis = chebyshev_basis(bone_adjacency(), order).to(torch.float32)  # (K+1, J, J)
+        self.register_buffer("basis", basis, persistent=False)
+        self.weight = nn.Parameter(torch.empty(order + 1, in_dim, out_dim))
+        self.bias = nn.Parameter(torch.zeros(out_dim))
+        # Xavier-normal with the fans torch computes for the reference (K+1, 1, in, out) layout.
+        nn.init.xavier_normal_(self.weight.data.view(order + 1, 1, in_dim, out_dim))
+
+    def forward(self, x: Tensor) -> Tensor:  # (J, B, Cin) -> (J, B, Cout)
+        return graph_conv(x, self.basis, self.weight).add_(self.bias)
+
+
+class GraphFeedForward(nn.Module):
+    """Two graph convs over one learnable adjacency (init I, normalised D^-1/2 A D^-1/2), ReLU between."""
+
+    def __init__(self, dim: int, hidden: int, num_joints: int = NUM_JOINTS) -> None:
+        super().__init__()
+        self.adjacency = nn.Parameter(torch.eye(num_joints))
+        self.fc1 = nn.Linear(dim, hidden)
+        self.fc2 = nn.Linear(hidden, dim)
+
+    def forward(self, x: Tensor) -> Tensor:  # (J, B, C)
+        lap = sym_normalize(self.adjacency)
+        h = F.relu(self.fc1(mix_joints(x, lap)))  # (J, B, hidden)
+        # fc2(L h) == L (h W2^T) + b2: mix after the projection, on the narrower side.
+        return mix_joints(F.linear(h, self.fc2.weight), lap).add_(self.fc2.bias)
+
+
+class ConditionedAttentionBlock(nn.Module):
+    """Self-attention and graph feed-forward sublayers, each ``x + g * Drop(f(LN(x) (1 + s) + m))`` (DiT)."""
+
+    def __init__(self, dim: int, num_heads: int, dropout: float) -> None:
+        super().__init__()
+        self.norm_attn = nn.LayerNorm(dim, eps=1e-6)
+        self.attn = JointSelfAttention(dim, num_heads, qkv_bias=True, attn_drop=dropout)
+        self.norm_ff = nn.LayerNorm(dim, eps=1e-6)
+        self.ff = GraphFeedForward(dim, 2 * dim)
+        # Both sublayers' Linear(SiLU(c)) -> (shift, scale, gate) as one GEMM.
+        self.modulation = nn.Linear(dim, 6 * dim)
+        self.drop = nn.Dropout(dropout)
+
+    def forward(self, x: Tensor, silu_c: Tensor) -> Tensor:  # (J, B, C), (J, B, C)
+        shift1, scale1, gate1, shift2, scale2, gate2 = self.modulation(silu_c).chunk(6, dim=-1)
+        x = gated_residual(x, gate1, self.drop(self.attn(modulate(self.norm_attn(x), shift1, scale1))))
+        return gated_residual(x, gate2, self.drop(self.ff(modulate(self.norm_ff(x), shift2, scale2))))
+
+
+class ResidualChebBlock(nn.Module):
+    """``x + ReLU(Drop(ReLU(Cheb(ReLU(Drop(ReLU(Cheb(x))))))))``; ReLU(Drop(ReLU(z))) is Drop(ReLU(z))."""
+
+    def __init__(self, dim: int, dropout: float, order: int = 2) -> None:
+        super().__init__()
+        self.cheb1 = ChebConv(dim, dim, order)
+        self.cheb2 = ChebConv(dim, dim, order)
+        self.drop = nn.Dropout(dropout)
+
+    def forward(self, x: Tensor) -> Tensor:
+        h = self.drop(F.relu(self.cheb1(x)))
+        return x + self.drop(F.relu(self.cheb2(h)))
+
+
+@register_refiner("sgct_prm")
+class SGCTRefiner(nn.Module):
+    """SGCT with the optional pose refinement module (PRM); 1,113,002 parameters by default.
+
+    ``prm_gate="xy"`` gates x and y as published (z is the SGCT's); ``"xyz"`` gates all three.
+    In no-grad mode batches above ``inference_chunk`` rows run in chunks to bound memory.
+    """
+
+    def __init__(
+        self,
+        dim: int = 96,
+        num_layers: int = 5,
+        num_heads: int = 4,
+        dropout: float = 0.1,
+        cheb_order: int = 2,
+        prm: bool = True,
+        prm_gate: str = "xy",
+        prm_hidden: int = 1024,
+        prm_dropout: float = 0.5,
+        inference_chunk: int = 16384,
+    ) -> None:
+        super().__init__()
+        if prm_gate not in PRM_GATES:
+            raise ValueError(f"SGCTRefiner: prm_gate must be one of {PRM_GATES}, got {prm_gate!r}")
+        if dim % 2:
+            raise ValueError(f"SGCTRefiner: dim must be even (sinusoidal time embedding), got {dim}")
+        if inference_chunk < 1:
+            raise ValueError(f"SGCTRefiner: inference_chunk must be >= 1, got {inference_chunk}")
+        self.dim = dim
+        self.prm_gate = prm_gate
+        self.inference_chunk = inference_chunk
+        self.input_conv = ChebConv(6, dim, cheb_order)  # [y_bar, y_t] per joint
+        self.cond_conv = ChebConv(2, dim, cheb_order)  # 2D pose condition
+        self.time_mlp = nn.Sequential(nn.Linear(dim, 2 * dim), nn.SiLU(), nn.Linear(2 * dim, dim))
+        self.attn_blocks = nn.ModuleList(ConditionedAttentionBlock(dim, num_heads, dropout) for _ in range(num_layers))
+        self.cheb_blocks = nn.ModuleList(ResidualChebBlock(dim, dropout, cheb_order) for _ in range(num_layers))
+        self.output_conv = ChebConv(dim, 3, cheb_order)
+        self.prm = None
+        if prm:
+            gated = 2 if prm_gate == "xy" else 3
+            self.prm = nn.Sequential(
+                nn.Linear(NUM_JOINTS * 6, prm_hidden), nn.GELU(), nn.Dropout(prm_dropout),
+                nn.Linear(prm_hidden, NUM_JOINTS * gated), nn.Sigmoid(),
+            )
+
+    def intermediate(self, y_t: Tensor, y_bar: Tensor, x: Tensor, t: Tensor) -> Tensor:
+        """The SGCT output ``y_mid`` (B, 17, 3), before the PRM gate."""
+        h = self.input_conv(torch.cat([y_bar, y_t], dim=-1).transpose(0, 1))  # (J, B, C)
+        time = self.time_mlp(sinusoidal_embedding(t, self.dim))  # (B, C)
+        silu_c = F.silu(self.cond_conv(x.transpose(0, 1)).add_(time))  # (J, B, C), c = time + cond
+        for attn, cheb in zip(self.attn_blocks, self.cheb_blocks):
+            h = cheb(attn(h, silu_c))
+        return self.output_conv(h).transpose(0, 1)  # (B, J, 3)
+
+    def gate(self, y_mid: Tensor, y_bar: Tensor) -> Tensor:
+        """PRM: ``s * y_mid + (1 - s) * y_bar`` on the gated coordinates, s = MLP([y_mid, y_bar])."""
+        b = y_mid.shape[0]
+        s = self.prm(torch.cat([y_mid, y_bar], dim=-1).reshape(b, -1)).view(b, NUM_JOINTS, -1)  # (B, 17, 2|3)
+        if self.prm_gate == "xyz":
+            return torch.lerp(y_bar, y_mid, s)
+        return torch.cat([torch.lerp(y_bar[..., :2], y_mid[..., :2], s), y_mid[..., 2:]], dim=-1)
+
+    def forward(self, y_t: Tensor, y_bar: Tensor, x: Tensor, t: Tensor) -> Tensor:
+        """``y0_hat`` (B, 17, 3) from noisy ``y_t`` (B, 17, 3), initial ``y_bar`` (B, 17, 3), 2D ``x`` (B, 17, 2)
+        and timesteps ``t`` (B,). The root joint is not zeroed (the caller handles root-relativity)."""
+        _check_inputs(y_t, y_bar, x, t)
+        if not torch.is_grad_enabled() and y_t.shape[0] > self.inference_chunk:
+            n = self.inference_chunk
+            return torch.cat([
+                self._refine(y_t[i:i + n], y_bar[i:i + n], x[i:i + n], t[i:i + n])
+                for i in range(0, y_t.shape[0], n)
+            ])
+        return self._refine(y_t, y_bar, x, t)
+
+    def _refine(self, y_t: Tensor, y_bar: Tensor, x: Tensor, t: Tensor) -> Tensor:
+        y_mid = self.intermediate(y_t, y_bar, x, t)
+        return y_mid if self.prm is None else self.gate(y_mid, y_bar)
+
+
+@register_refiner("sgct")
+class SGCTOnlyRefiner(SGCTRefiner):
+    """:class:`SGCTRefiner` without the PRM by default: the SGCT output is the result."""
+
+    def __init__(self, prm: bool = False, **kwargs) -> None:
+        super().__init__(prm=prm, **kwargs)
+
+
+def _check_inputs(y_t: Tensor, y_bar: Tensor, x: Tensor, t: Tensor) -> None:
+    where = "SGCTRefiner.forward"
+    if y_t.dim() != 3 or tuple(y_t.shape[1:]) != (NUM_JOINTS, 3):
+        raise ValueError(f"{where}: y_t expected shape (B, {NUM_JOINTS}, 3), got {tuple(y_t.shape)}")
+    b = y_t.shape[0]
+    for name, value, shape in (("y_bar", y_bar, (b, NUM_JOINTS, 3)), ("x", x, (b, NUM_JOINTS, 2)), ("t", t, (b,))):
+        if tuple(value.shape) != shape:
+            raise ValueError(f"{where}: {name} expected shape {shape} (B = {b} from y_t), got {tuple(value.shape)}")
