@@ -1,5 +1,5 @@
 # Where things live. Override any of these on the command line or with environment variables.
-root_dir: ${oc.env:DRPOSE_ROOT,.}
+root_dir: ${oc.env:DRPOSE_ROOT,${drpose_root:}}
 # The shared folder with the real data (CMU benchmark, Human3.6M calibration) sits beside the repo.
 shared_dir: ${oc.env:DRPOSE_SHARED,${paths.root_dir}/../shared}
 data_dir: ${paths.shared_dir}/data

@@ -6,4 +6,5 @@ deterministic: false
 log_every_n_steps: 20
 num_sanity_val_steps: 0
 enable_model_summary: false
+enable_progress_bar: true
 gradient_clip_val: null

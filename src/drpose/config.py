@@ -15,6 +15,12 @@ def _asset(name: str) -> str:
     return str(path)
 
 
+def _project_root() -> str:
+    """The repository root for an editable install (where ``conf/`` sits), else the working directory."""
+    root = Path(__file__).resolve().parents[2]
+    return str(root) if (root / "conf").is_dir() else os.getcwd()
+
+
 def _wandb_offline() -> bool:
     """W&B stays offline unless WANDB_MODE=online says otherwise."""
     return os.environ.get("WANDB_MODE", "offline") != "online"
@@ -24,6 +30,7 @@ def register_resolvers() -> None:
     """Register drpose's resolvers (idempotent)."""
     OmegaConf.register_new_resolver("drpose_asset", _asset, replace=True)
     OmegaConf.register_new_resolver("drpose_wandb_offline", _wandb_offline, replace=True)
+    OmegaConf.register_new_resolver("drpose_root", _project_root, replace=True)
 
 
 register_resolvers()

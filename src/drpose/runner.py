@@ -34,12 +34,17 @@ def is_multirun() -> bool:
         return False
 
 
-def build_loggers(cfg: DictConfig, run_dir: Path) -> list[Any]:
-    """Instantiate the ``logger`` group; W&B runs of one sweep share a group (the sweep folder)."""
+def build_loggers(cfg: DictConfig, run_dir: Path, stage: str) -> list[Any]:
+    """Instantiate the ``logger`` group for one stage (``predictor``, ``refiner``, ``test``): file loggers
+    write one version folder per stage; W&B runs of one sweep share a group (the sweep folder)."""
     loggers = []
     for name, lcfg in (cfg.get("logger") or {}).items():
         if lcfg is None or "_target_" not in lcfg:
             continue
+        if "version" in lcfg:
+            lcfg = OmegaConf.merge(lcfg, {"version": stage})
+        if name == "wandb" and lcfg.get("name") is None:
+            lcfg = OmegaConf.merge(lcfg, {"name": f"{Path(run_dir).name}-{stage}"})
         if name == "wandb" and lcfg.get("group") is None and is_multirun():
             lcfg = OmegaConf.merge(lcfg, {"group": Path(HydraConfig.get().sweep.dir).name})
         loggers.append(instantiate(lcfg))
@@ -104,8 +109,8 @@ def run_test(module: DRPoseModule, datamodule: L.LightningDataModule, cfg: DictC
     module.test_sampler = OmegaConf.to_container(cfg.sampler, resolve=True)
     module.per_step = bool(cfg.eval.get("per_step", False))
     module.cfg = {**module.cfg, "eval": OmegaConf.to_container(cfg.eval, resolve=True)}
-    loggers = build_loggers(cfg, run_dir)
-    trainer = build_trainer(cfg, run_dir, callbacks=[], max_epochs=1, loggers=loggers, enable_progress_bar=True)
+    loggers = build_loggers(cfg, run_dir, "test")
+    trainer = build_trainer(cfg, run_dir, callbacks=[], max_epochs=1, loggers=loggers)
     trainer.test(module, datamodule=datamodule, verbose=False)
     flat, table = module.evaluator.compute()
     arrays = datamodule.dataset("test").arrays

@@ -58,7 +58,7 @@ def fit_stage(name: str, module: L.LightningModule, dm: L.LightningDataModule, c
         dirpath=stage_dir, filename="best", monitor="val/mpjpe", mode="min", save_last=True, save_top_k=1,
         auto_insert_metric_name=False, enable_version_counter=False,
     )
-    loggers = build_loggers(cfg, run_dir)
+    loggers = build_loggers(cfg, run_dir, name)
     callbacks = [ckpt_cb, EpochSeed(cfg.seed), SaveOnInterrupt(last)]
     if loggers:
         callbacks.append(LearningRateMonitor(logging_interval="epoch"))

@@ -16,6 +16,7 @@ from drpose.evaluation import PoseEvaluator
 from drpose.lit.common import LOSSES, build_optimizer, predict_dataset, predict_with_flip
 from drpose.lit.predictor_module import predictor_from_cfg
 from drpose.metrics.functional import mpjpe
+from drpose.metrics.pose_error import distributed_padding_mask
 from drpose.models.registry import build_refiner
 
 NO_REFINER = "none"
@@ -30,11 +31,8 @@ def refiner_from_cfg(rcfg: dict[str, Any]) -> torch.nn.Module | None:
 
 def sampler_kwargs(scfg: dict[str, Any]) -> dict[str, Any]:
     """Keyword arguments of :func:`drpose.diffusion.refine.refine` from a ``sampler`` config."""
-    keys = ("H", "K", "eta", "flip", "seed", "chunk_rows", "precision")
-    out = {k: scfg[k] for k in keys if k in scfg}
-    if "name" in scfg:
-        out["sampler"] = scfg["name"]
-    return out
+    keys = ("sampler", "H", "K", "eta", "flip", "seed", "chunk_rows", "precision")
+    return {k: scfg[k] for k in keys if k in scfg}
 
 
 class DRPoseModule(L.LightningModule):
@@ -138,6 +136,15 @@ class DRPoseModule(L.LightningModule):
         hyps = steps = None
         if self.refiner is not None:
             hyps, steps = self.hypotheses(batch, initial, return_steps=self.per_step)
+        if self.trainer.world_size > 1:  # drop the rows DistributedSampler repeated as padding
+            keep = distributed_padding_mask(
+                self.trainer.datamodule.dataset("test").n, self.trainer.world_size, self.trainer.global_rank,
+                batch_idx * self.trainer.datamodule.eval_batch_size, len(initial), device=initial.device,
+            )
+            batch = {k: v[keep] for k, v in batch.items()}
+            initial = initial[keep]
+            hyps = None if hyps is None else hyps[keep]
+            steps = None if steps is None else steps[keep]
         self.evaluator.update(batch, initial, hyps, steps)
         self._keep_figure_samples(batch, initial, hyps)
 

@@ -1,0 +1,63 @@
+"""Shared test fixtures: the shared data folder and in-process Hydra composition of the entry points."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+import torch
+
+REPO = Path(__file__).resolve().parents[1]
+CONF = REPO / "conf"
+
+torch.set_num_threads(max(1, min(2, torch.get_num_threads())))
+
+
+def shared_dir() -> Path:
+    return Path(os.environ.get("DRPOSE_SHARED", REPO.parent / "shared"))
+
+
+@pytest.fixture
+def cmu_dir() -> Path:
+    path = shared_dir() / "data" / "cmu"
+    if not (path / "data_3d_cmu.npz").is_file():
+        pytest.skip(f"CMU benchmark not found at {path} (set DRPOSE_SHARED)")
+    return path
+
+
+def compose(config_name: str, tmp_path: Path, overrides: list[str]):
+    """Compose an entry point's config as Hydra would, with every output under tmp_path."""
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+    from hydra.core.hydra_config import HydraConfig
+    from omegaconf import open_dict
+
+    import drpose.config  # noqa: F401
+
+    GlobalHydra.instance().clear()
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        cfg = hydra_compose(config_name=config_name, return_hydra_config=True, overrides=overrides)
+    run_dir = tmp_path / f"{config_name}_run"
+    with open_dict(cfg):
+        cfg.hydra.runtime.output_dir = str(run_dir)
+        cfg.hydra.job.num = 0
+        cfg.paths.output_dir = str(run_dir)
+        cfg.paths.log_dir = str(tmp_path / "outputs")
+        cfg.paths.cache_dir = str(tmp_path / "cache")
+    run_dir.mkdir(parents=True, exist_ok=True)
+    HydraConfig.instance().set_config(cfg)
+    return cfg
+
+
+@pytest.fixture
+def tiny_overrides() -> list[str]:
+    """A configuration that trains both stages in seconds."""
+    return [
+        "data=synthetic", "data.num_train_sequences=2", "data.frames_per_sequence=40",
+        "data.num_val_sequences=1", "data.num_test_sequences=1",
+        "stages.predictor.max_epochs=1", "stages.refiner.max_epochs=1",
+        "sampler.H=2", "sampler.K=2", "logger=none", "eval.figures=1",
+        "trainer.enable_progress_bar=false",
+    ]
