@@ -56,7 +56,8 @@ class DetectorNoiseConfig:
             raise ValueError("DetectorNoiseConfig: sigma_px and sigma_outlier_px must be >= 0")
         if not 0.0 <= self.frame_correlation < 1.0:
             raise ValueError(
-                f"DetectorNoiseConfig.frame_correlation: expected 0 <= rho < 1, found {self.frame_correlation}"
+                "DetectorNoiseConfig.frame_correlation: expected 0 <= rho < 1, "
+                f"found {self.frame_correlation}"
             )
         for name in ("p_outlier", "p_limb_swap_start"):
             p = getattr(self, name)
