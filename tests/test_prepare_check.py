@@ -181,7 +181,8 @@ def test_cmu_broken_folder(tmp_path: Path, capsys: pytest.CaptureFixture) -> Non
     positions = {s: {"Walk 1": pose} for s in CMU_SUBJECTS if s != "CMU49"}
     np.savez(tmp_path / "data_3d_cmu.npz", positions_3d=positions, metadata=json.dumps({"units": "mm"}))
     views = {s: {"Walk 1": [pose[..., :2]] * 4} for s in positions}
-    meta = {"layout_name": "h36m", "num_joints": 17, "keypoints_symmetry": [[4, 5, 6, 11, 12, 13], [1, 2, 3, 14, 15, 16]]}
+    meta = {"layout_name": "h36m", "num_joints": 17,
+            "keypoints_symmetry": [[4, 5, 6, 11, 12, 13], [1, 2, 3, 14, 15, 16]]}
     np.savez(tmp_path / "data_2d_cmu_gt.npz", positions_2d=views, metadata=meta)
     (tmp_path / "cameras.json").write_text(json.dumps(_cameras_json([s for s in positions if s != "CMU11"])))
     code, out = _run(tmp_path, capsys)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 from pathlib import Path
@@ -12,7 +13,7 @@ import pytest
 from drpose.prepare import cli
 from drpose.prepare.asf_amc import AsfAmcError, read_amc, read_asf
 from drpose.prepare.bvh import BvhError, read_bvh
-from drpose.prepare.mocap import load_config, map_joints, resample, slerp, y_up_to_z_up
+from drpose.prepare.mocap import load_config, map_joints, parse_units, resample, slerp, y_up_to_z_up
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = Path(os.environ.get("DRPOSE_SHARED", REPO.parent / "shared"))
@@ -192,7 +193,7 @@ def test_amc_garbled_lines(tmp_path: Path, line: int, replacement: str, expected
 
 def test_asf_errors_name_line(tmp_path: Path) -> None:
     (tmp_path / "a.asf").write_text(ASF_TINY.replace("length 2\n", "length two\n"))
-    with pytest.raises(AsfAmcError, match=r"a.asf, line 17: length: expected 1 numbers, found 'two'"):
+    with pytest.raises(AsfAmcError, match=r"a.asf, line 17: length: expected 1 number, found 'two'"):
         read_asf(tmp_path / "a.asf")
     (tmp_path / "b.asf").write_text(ASF_TINY.replace("    a b\n", "    a c\n"))
     with pytest.raises(AsfAmcError, match=r"line 34: hierarchy names 'c', which is not a bone"):
@@ -381,3 +382,37 @@ def test_amc_motion_without_frames_is_rejected(tmp_path: Path) -> None:
     (tmp_path / "t.amc").write_text(":FULLY-SPECIFIED\n:DEGREES\n")
     with pytest.raises(AsfAmcError, match=r"t.amc, line 2: no frames"):
         read_amc(tmp_path / "t.amc", read_asf(tmp_path / "t.asf"))
+
+
+def test_cli_bvh_with_own_config_units_and_source_rate(tmp_path: Path) -> None:
+    (tmp_path / "t.bvh").write_text(BVH_TINY)
+    joints = "\n".join(f"  {name}: [{'c_end' if name == 'Head' else 'r, c' if name == 'Spine' else 'r'}]"
+                       for name in ("Hip", "RHip", "RKnee", "RFoot", "LHip", "LKnee", "LFoot", "Spine", "Thorax",
+                                    "Neck/Nose", "Head", "LShoulder", "LElbow", "LWrist", "RShoulder", "RElbow",
+                                    "RWrist"))
+    config = _write_config(tmp_path, f"format: bvh\nup_axis: y\njoints:\n{joints}\n")
+    out = tmp_path / "data_3d_tiny.npz"
+    argv = ["mocap", str(tmp_path / "t.bvh"), "--config", str(config), "--units", "m", "--fps", "0",
+            "--subject", "T", "--action", "tiny", "--output", str(out)]
+    assert cli.main(argv) == 0
+    with np.load(out, allow_pickle=True) as npz:
+        pose = npz["positions_3d"].item()["T"]["tiny"]
+        meta = json.loads(str(npz["metadata"]))
+    assert pose.shape == (3, 17, 3) and meta["fps"] is None and meta["clips"]["T"]["tiny"]["source_fps"] == 2.0
+    # Frame 0, y up in metres: Head = c_end = (1, 1, 0) m -> (1000, 0, 1000) mm z up; Spine = (r + c) / 2.
+    np.testing.assert_allclose(pose[0, 10], [1000.0, 0.0, 1000.0], atol=1e-3)
+    np.testing.assert_allclose(pose[0, 7], [0.0, 0.0, 500.0], atol=1e-3)
+    # Frame 2: c_end = (0, 0, 2) m, y up -> (0, -2000, 0) mm z up.
+    np.testing.assert_allclose(pose[2, 10], [0.0, -2000.0, 0.0], atol=1e-3)
+
+
+@pytest.mark.parametrize(("text", "mm"), [("mm", 1.0), ("cm", 10.0), ("m", 1000.0), ("in", 25.4), ("56.5", 56.5)])
+def test_units_option(text: str, mm: float) -> None:
+    assert parse_units(text) == mm
+
+
+def test_units_option_rejects_unknown() -> None:
+    with pytest.raises(argparse.ArgumentTypeError, match=r"expected one of \['cm', 'in', 'inch', 'm', 'mm'\]"):
+        parse_units("furlong")
+    with pytest.raises(argparse.ArgumentTypeError, match="mm per unit must be positive, found -1.0"):
+        parse_units("-1")

@@ -90,12 +90,13 @@ class _Lines:
         return AsfAmcError(f"{self.path}, line {line}: {message}")
 
     def numbers(self, line: int, tokens: list[str], count: int, what: str) -> np.ndarray:
+        expected = f"{count} number{'s' if count > 1 else ''}"
         if len(tokens) != count:
-            raise self.error(line, f"{what}: expected {count} numbers, found {len(tokens)}")
+            raise self.error(line, f"{what}: expected {expected}, found {len(tokens)} values")
         try:
             return np.array([float(t) for t in tokens])
         except ValueError:
-            raise self.error(line, f"{what}: expected {count} numbers, found '{' '.join(tokens)}'") from None
+            raise self.error(line, f"{what}: expected {expected}, found '{' '.join(tokens)}'") from None
 
 
 def _parse_bone(lines: _Lines, begin_line: int) -> AsfBone:
@@ -169,6 +170,8 @@ def read_asf(path: str | Path) -> AsfSkeleton:
                 if rest not in (["deg"], ["rad"]):
                     raise lines.error(number, f"angle unit: expected 'deg' or 'rad', found '{' '.join(rest)}'")
                 skel.angle_unit = rest[0]
+            elif key != "mass":
+                raise lines.error(number, f"unknown :units entry '{key}' (expected mass, length, angle)")
         elif section == ":root":
             if key == "order":
                 if sorted(t.upper() for t in rest) != sorted(ROOT_CHANNELS):
@@ -182,6 +185,9 @@ def read_asf(path: str | Path) -> AsfSkeleton:
                 skel.root_position = lines.numbers(number, rest, 3, "root position")
             elif key == "orientation":
                 skel.root_orientation = lines.numbers(number, rest, 3, "root orientation")
+            else:
+                raise lines.error(number, f"unknown :root entry '{key}' (expected order, axis, position, "
+                                          "orientation)")
         elif section == ":bonedata" and key == "begin":
             bone = _parse_bone(lines, number)
             if bone.name in bones or bone.name == "root":

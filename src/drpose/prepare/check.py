@@ -95,8 +95,12 @@ def check_positions_3d(path: Path, subjects: tuple[str, ...], joints: int, units
     frames: dict[str, dict[str, int]] = {}
     bad, largest = 0, 0.0
     for subject, actions in positions.items():
+        if not isinstance(actions, dict):
+            report.add("ERROR", f"{path.name}: {subject} is {type(actions).__name__}, expected {{action: array}}")
+            bad += 1
+            continue
         frames[subject] = {}
-        for action, array in (actions.items() if isinstance(actions, dict) else []):
+        for action, array in actions.items():
             problem = _shape_problem(array, (joints, 3))
             if problem:
                 report.add("ERROR", f"{path.name}: {subject}/{action}: {problem}")
@@ -104,8 +108,6 @@ def check_positions_3d(path: Path, subjects: tuple[str, ...], joints: int, units
                 continue
             frames[subject][action] = len(array)
             largest = max(largest, float(np.abs(array).max()))
-        if not isinstance(actions, dict):
-            report.add("ERROR", f"{path.name}: {subject} is {type(actions).__name__}, expected {{action: array}}")
     # Poses span a few metres: metres stay below ~50, millimetres reach hundreds or thousands.
     if units == "m" and largest > 50:
         report.add("ERROR", f"{path.name}: coordinates up to {largest:.0f}: looks like millimetres, expected metres")

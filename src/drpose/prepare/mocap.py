@@ -38,6 +38,7 @@ class Kinematic(Protocol):
     """What :mod:`bvh` and :mod:`asf_amc` motions provide."""
 
     point_names: list[str]
+    path: Path
 
     def __len__(self) -> int: ...  # source frames
 
@@ -173,7 +174,7 @@ def to_h36m(motion: Kinematic, config: MocapConfig, mm_per_unit: float, source_f
     if config.up_axis == "y":
         joints = y_up_to_z_up(joints)
     if not np.isfinite(joints).all():
-        raise ValueError(f"{getattr(motion, 'path', '?')}: non-finite joint positions (bad values in the file)")
+        raise ValueError(f"{motion.path}: non-finite joint positions (nan or inf values in the file)")
     return joints.astype(np.float32)
 
 
