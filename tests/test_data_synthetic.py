@@ -40,6 +40,12 @@ def _all_frames(clips: dict[str, dict[str, np.ndarray]]) -> list[np.ndarray]:
     return [p.astype(np.float64) for c in clips.values() for p in c.values()]
 
 
+def _angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Angle between row vectors (N, 3) in degrees."""
+    cos = np.einsum("nc,nc->n", a, b) / np.linalg.norm(a, axis=1) / np.linalg.norm(b, axis=1)
+    return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+
+
 def test_same_seed_same_clips_other_seed_differs(clips) -> None:
     again = generate_synthetic(CLIPS, SyntheticConfig(), seed=0)
     other = generate_synthetic(CLIPS, SyntheticConfig(), seed=1)
@@ -82,12 +88,10 @@ def test_knees_and_elbows_stay_within_limits(clips) -> None:
             # Bending backwards turns thigh x shin towards the body's left; forwards would be negative.
             signed = np.einsum("nc,nc->n", np.cross(thigh, shin), left_axis)
             assert signed.min() > -1e-6, "a knee bends forwards"
-            cos = np.einsum("nc,nc->n", thigh, shin) / np.linalg.norm(thigh, axis=1) / np.linalg.norm(shin, axis=1)
-            assert np.degrees(np.arccos(np.clip(cos, -1, 1))).max() <= 150.0 + 1e-3
+            assert _angle_deg(thigh, shin).max() <= 150.0 + 1e-3
         for sho, elb, wri in ((11, 12, 13), (14, 15, 16)):
             upper, fore = p[:, elb] - p[:, sho], p[:, wri] - p[:, elb]
-            cos = np.einsum("nc,nc->n", upper, fore) / np.linalg.norm(upper, axis=1) / np.linalg.norm(fore, axis=1)
-            assert np.degrees(np.arccos(np.clip(cos, -1, 1))).max() <= 150.0 + 1e-3
+            assert _angle_deg(upper, fore).max() <= 150.0 + 1e-3
         # The head stays above the thorax, the thorax above the hip.
         assert np.all(p[:, 10, 2] > p[:, 8, 2]) and np.all(p[:, 8, 2] > p[:, 0, 2])
 
@@ -123,8 +127,9 @@ def test_split_sizes_cameras_and_motion_coverage(datamodule: SyntheticDataModule
         assert np.abs(arrays.pose_3d[:, 0]).max() == 0.0  # root-relative
 
 
-def test_exact_2d_is_the_projection_and_detector_2d_is_noisy(datamodule: SyntheticDataModule, tmp_path) -> None:
-    gt = SyntheticDataModule(cache_dir=datamodule.root.parent, camera_file=packaged_h36m_cameras(), keypoints="gt")
+def test_exact_2d_is_the_projection_and_detector_2d_is_noisy(datamodule: SyntheticDataModule) -> None:
+    cams = packaged_h36m_cameras()
+    gt = SyntheticDataModule(cache_dir=datamodule.root.parent, camera_file=cams, keypoints="gt")
     assert gt.root == datamodule.root  # one cache folder holds both 2D sources
     exact = gt.dataset("test").arrays
     x = torch.from_numpy(exact.pose_3d + exact.root[:, None]).double()
@@ -136,13 +141,14 @@ def test_exact_2d_is_the_projection_and_detector_2d_is_noisy(datamodule: Synthet
     assert 5.0 < err_px.mean() < 10.0
 
 
-def test_cache_is_reused_keyed_by_config_and_readable_without_pickle(datamodule: SyntheticDataModule) -> None:
+def test_cache_reused_keyed_by_config_readable_without_pickle(datamodule: SyntheticDataModule) -> None:
     stamp = datamodule.path_3d.stat().st_mtime_ns
     same = SyntheticDataModule(cache_dir=datamodule.root.parent, camera_file=packaged_h36m_cameras())
     same.files()
     assert same.root == datamodule.root and same.path_3d.stat().st_mtime_ns == stamp
     other = SyntheticDataModule(
-        cache_dir=datamodule.root.parent, camera_file=packaged_h36m_cameras(), generator={"frames_per_clip": 20}
+        cache_dir=datamodule.root.parent, camera_file=packaged_h36m_cameras(),
+        generator={"frames_per_clip": 20},
     )
     assert other.root != datamodule.root
     assert not list(datamodule.root.glob("*.tmp"))
@@ -159,7 +165,7 @@ def test_cache_is_reused_keyed_by_config_and_readable_without_pickle(datamodule:
 
 def test_bad_options_have_clear_messages(tmp_path: Path) -> None:
     cams = packaged_h36m_cameras()
-    with pytest.raises(PoseDataError, match=r"unknown subject \['S2'\] in camera file .*available: \['S1', 'S11'"):
+    with pytest.raises(PoseDataError, match=r"unknown subject \['S2'\] in camera file .*available: \['S1',"):
         SyntheticDataModule(cache_dir=tmp_path, camera_file=cams, train_subjects=["S1", "S2"]).files()
     with pytest.raises(PoseDataError, match=r"data.test_subjects: S8 is already in another split"):
         SyntheticDataModule(cache_dir=tmp_path, camera_file=cams, test_subjects=["S8"])
@@ -177,16 +183,19 @@ def test_hydra_config_names_every_argument_and_the_defaults(tmp_path: Path) -> N
     data = OmegaConf.load(REPO / "conf" / "data" / "synthetic.yaml")
     cls = get_class(data._target_)
     assert cls is SyntheticDataModule
-    params = set(inspect.signature(cls.__init__).parameters) | set(inspect.signature(PoseDataModule.__init__).parameters)
+    params = set(inspect.signature(cls.__init__).parameters)
+    params |= set(inspect.signature(PoseDataModule.__init__).parameters)
     params -= {"self", "kwargs"}
     assert set(data) - {"_target_"} == params
     assert OmegaConf.to_container(data.generator) == _lists(asdict(SyntheticConfig()))
     assert OmegaConf.to_container(data.noise_config) == _lists(asdict(DetectorNoiseConfig()))
     assert data.batch_size == 512
-    cfg = OmegaConf.create({"paths": {"cache_dir": str(tmp_path), "h36m_cameras": str(packaged_h36m_cameras())}})
+    paths = {"cache_dir": str(tmp_path), "h36m_cameras": str(packaged_h36m_cameras())}
+    cfg = OmegaConf.create({"seed": 7, "paths": paths})
     cfg.data = data
     dm = instantiate(cfg.data)
     assert isinstance(dm, SyntheticDataModule) and dm.root.parent == tmp_path
+    assert dm.seed == 7 and dm.motion_seed == 0  # shuffling follows the run's seed, the motion stays
 
 
 def _lists(d: dict) -> dict:

@@ -7,7 +7,7 @@ _target_: drpose.data.synthetic.SyntheticDataModule
 cache_dir: ${paths.cache_dir}
 camera_file: ${paths.h36m_cameras}     # each subject is seen by the cameras of the same-named H36M subject
 keypoints: detector                    # detector | gt
-seed: 0                                # the 3D motion
+motion_seed: 0                         # the 3D motion
 noise_seed: 1                          # the detector-like 2D errors (fixed: test inputs never change)
 train_clips: 8                         # clips per training subject
 val_clips: 6                           # clips per validation subject
@@ -41,3 +41,4 @@ flip_train: true
 stride: 1
 test_stride: 1
 limit: null
+seed: ${oc.select:seed,1}              # training-batch shuffling (the run's seed)

@@ -448,7 +448,7 @@ class SyntheticDataModule(VideoPoseDataModule):
         cache_dir: str | Path,
         camera_file: str | Path,
         keypoints: str = "detector",
-        seed: int = 0,
+        motion_seed: int = 0,
         noise_seed: int = 1,
         train_clips: int = 8,
         val_clips: int = 6,
@@ -482,10 +482,10 @@ class SyntheticDataModule(VideoPoseDataModule):
                 self.clips_per_subject[str(subject)] = int(count)
         self.config = config_from_mapping(SyntheticConfig, generator, "data.generator")
         self.noise_config = config_from_mapping(DetectorNoiseConfig, noise_config, "data.noise_config")
-        self.seed, self.noise_seed = int(seed), int(noise_seed)
+        self.motion_seed, self.noise_seed = int(motion_seed), int(noise_seed)
         self.source_camera_file = require_file(camera_file, "camera file (data.camera_file)").resolve()
         key = digest(
-            CACHE_FORMAT, self.config, self.seed, list(self.clips_per_subject.items()),
+            CACHE_FORMAT, self.config, self.motion_seed, list(self.clips_per_subject.items()),
             file_digest(self.source_camera_file), self.noise_config, self.noise_seed,
         )
         super().__init__(
@@ -503,10 +503,10 @@ class SyntheticDataModule(VideoPoseDataModule):
         cameras = load_cameras(self.source_camera_file)
         where = f"camera file {self.source_camera_file} (data.camera_file)"
         require_known(self.clips_per_subject, cameras, "subject", where)
-        world = generate_synthetic(self.clips_per_subject, self.config, self.seed)
+        world = generate_synthetic(self.clips_per_subject, self.config, self.motion_seed)
         meta = {
             "units": "m", "up_axis": "z", "fps": self.config.fps, "generator": asdict(self.config),
-            "seed": self.seed,
+            "motion_seed": self.motion_seed,
             "cameras": f"Human3.6M cameras of the subject of the same name in {self.source_camera_file.name}",
         }
         write_pose_file(self.path_3d, "positions_3d", world, meta)
