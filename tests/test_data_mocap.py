@@ -70,6 +70,9 @@ def test_units_up_axis_and_recentring(source, tmp_path: Path) -> None:
     path, world = source
     dm = _module(path, tmp_path, noise="none")
     dm.files()
+    # The cache folder is keyed by the settings: the same ones find it again, another radius does not.
+    assert _module(path, tmp_path, noise="none").root == dm.root
+    assert _module(path, tmp_path, noise="none", volume_radius=1.0).root != dm.root
     derived, meta = read_pose_file_without_pickle(dm.path_3d)
     assert meta["units"] == "m" and meta["up_axis"] == "z"
     for s in SUBJECTS:

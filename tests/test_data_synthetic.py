@@ -109,6 +109,12 @@ def test_floor_volume_and_smoothness(clips) -> None:
         accel = np.linalg.norm(np.diff(p, n=2, axis=0), axis=-1) * cfg.fps**2  # (N-2, 17) m/s^2
         assert speed.max() < 10.0 and accel.max() < 200.0, name
         assert np.median(accel) < (30.0 if name.startswith("Jog") else 15.0), name
+        if name.split(" ")[0] in ("Walk", "Jog"):
+            # Circling the volume centre, the body leans into the curve: thorax inside of the feet.
+            inward = np.asarray(cfg.volume_center) - p[:, 0, :2]
+            inward /= np.linalg.norm(inward, axis=1, keepdims=True)
+            lean = p[:, 8, :2] - p[:, [3, 6], :2].mean(axis=1)  # (N, 2)
+            assert np.mean(np.sum(lean * inward, axis=1)) > 0.05, name
 
 
 def test_split_sizes_cameras_and_motion_coverage(datamodule: SyntheticDataModule) -> None:

@@ -4,8 +4,9 @@
 e.g. the output of ``drpose-prepare mocap``), converts it to metres and z up, re-centres every clip in
 the capture volume (as ``data/cmu/README.md`` describes), projects it with the four Human3.6M cameras
 (full distortion model, SPEC section 2) and adds detector-like errors (:mod:`drpose.data.noise`) if asked.
-The derived files go to a cache folder named by a hash of everything they depend on; they are written
-atomically (temporary file + rename) and read back through :mod:`drpose.data.videopose`.
+The derived files go to a cache folder named by a hash of everything they depend on (input files,
+settings and the source of the modules that derive them, so any change regenerates them); they are
+written atomically (temporary file + rename) and read back through :mod:`drpose.data.videopose`.
 
 Files written by drpose (here and by :mod:`drpose.data.synthetic`) hold the VideoPose3D layout, whose
 nested dicts need ``allow_pickle=True``, for the reader and for other VideoPose3D tools, and the same
@@ -20,16 +21,20 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import sys
 import tempfile
 import zlib
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, fields
 from pathlib import Path
+from types import ModuleType
 from typing import Any, TypeVar
 
 import numpy as np
 import torch
 
+from drpose.data import cameras as cameras_module
+from drpose.data import noise as noise_module
 from drpose.data.cameras import Camera, image_coordinates, load_cameras, project_to_2d, world_to_camera
 from drpose.data.noise import DetectorNoiseConfig, apply_detector_noise
 from drpose.data.skeleton import LEFT, NUM_JOINTS, RIGHT
@@ -46,7 +51,6 @@ from drpose.data.videopose import VideoPoseDataModule
 SOURCE_UNITS_TO_M = {"m": 1.0, "cm": 1e-2, "mm": 1e-3}
 UP_AXES = ("z", "y")
 NOISE_KINDS = {"none": "gt", "detector": "detector"}  # data.noise -> the 2D file's keypoints name
-CACHE_FORMAT = 1  # bump when the derived files change for the same inputs
 METADATA_2D = {
     "layout_name": "h36m", "num_joints": NUM_JOINTS, "keypoints_symmetry": [list(LEFT), list(RIGHT)],
 }
@@ -121,6 +125,11 @@ def digest(*parts: Any) -> str:
         raise TypeError(f"cannot hash {type(x).__name__}")
 
     return hashlib.sha256(json.dumps(parts, sort_keys=True, default=plain).encode()).hexdigest()
+
+
+def code_digest(*modules: ModuleType) -> str:
+    """Hex SHA-256 of the source files of ``modules``: a code change regenerates the derived files."""
+    return digest([file_digest(m.__file__) for m in modules])
 
 
 def file_digest(path: str | Path) -> str:
@@ -310,7 +319,8 @@ class MocapDataModule(VideoPoseDataModule):
         self.noise, self.noise_seed = noise, int(noise_seed)
         self.noise_config = config_from_mapping(DetectorNoiseConfig, noise_config, "data.noise_config")
         key = digest(
-            CACHE_FORMAT, file_digest(self.source), file_digest(self.source_camera_file), units, up_axis,
+            code_digest(cameras_module, noise_module, sys.modules[__name__]),
+            file_digest(self.source), file_digest(self.source_camera_file), units, up_axis,
             camera_subject, self.volume_center, self.volume_radius, noise, self.noise_seed,
             self.noise_config if noise == "detector" else None,
         )

@@ -13,6 +13,7 @@ moves a limb outwards, pelvis pitch and spine bend lean the body forwards.
 
 from __future__ import annotations
 
+import sys
 import zlib
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass
@@ -22,9 +23,12 @@ from typing import Any
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
+from drpose.data import cameras as cameras_module
+from drpose.data import mocap as mocap_module
+from drpose.data import noise as noise_module
 from drpose.data.cameras import load_cameras
 from drpose.data.mocap import (
-    CACHE_FORMAT,
+    code_digest,
     config_from_mapping,
     digest,
     file_digest,
@@ -193,14 +197,15 @@ def _rest(n: int, rng: np.random.Generator) -> dict[str, np.ndarray]:
 
 
 def _circle_path(
-    t: np.ndarray, speed: float, rng: np.random.Generator, cfg: SyntheticConfig
-) -> tuple[np.ndarray, np.ndarray]:
-    """Root path on a circle around the volume centre (as Human3.6M walks), and the tangent heading."""
-    radius = rng.uniform(0.45, 0.85) * cfg.volume_radius
-    direction = rng.choice([-1.0, 1.0])
+    t: np.ndarray, speed: float, radius: float, rng: np.random.Generator, cfg: SyntheticConfig
+) -> tuple[np.ndarray, np.ndarray, float]:
+    """Root path (N, 2) on a circle around the volume centre (as Human3.6M walks), the tangent heading
+    (N,) and the roll (degrees) that leans the body into the curve: atan(v^2 / (g r))."""
+    direction = rng.choice([-1.0, 1.0])  # +1: anticlockwise, the centre on the left
     theta = rng.uniform(0, 2 * np.pi) + direction * speed * t / radius  # (N,)
     xy = np.asarray(cfg.volume_center) + radius * np.stack([np.cos(theta), np.sin(theta)], axis=-1)
-    return xy, np.rad2deg(theta + direction * np.pi / 2)
+    lean = -direction * np.rad2deg(np.arctan(speed**2 / (9.81 * radius)))  # roll < 0 leans left
+    return xy, np.rad2deg(theta + direction * np.pi / 2), float(lean)
 
 
 def _gait(t: np.ndarray, rng: np.random.Generator, cfg: SyntheticConfig, run: bool) -> _Clip:
@@ -208,7 +213,7 @@ def _gait(t: np.ndarray, rng: np.random.Generator, cfg: SyntheticConfig, run: bo
     n = len(t)
     a = _rest(n, rng)
     freq = rng.uniform(1.3, 1.5) if run else rng.uniform(0.8, 1.0)  # strides per second
-    speed = rng.uniform(2.0, 2.8) if run else freq * rng.uniform(1.2, 1.5)
+    speed = rng.uniform(1.8, 2.5) if run else freq * rng.uniform(1.2, 1.5)  # m/s
     ph = 2 * np.pi * freq * t + rng.uniform(0, 2 * np.pi)
     hip_amp = rng.uniform(30, 40) if run else rng.uniform(18, 25)
     knee_amp = rng.uniform(70, 90) if run else rng.uniform(45, 60)
@@ -223,7 +228,9 @@ def _gait(t: np.ndarray, rng: np.random.Generator, cfg: SyntheticConfig, run: bo
     a["pelvis_roll"] = rng.uniform(1, 4) * np.sin(2 * ph)
     if run:
         a["spine_bend"] = a["spine_bend"] + rng.uniform(5, 12)
-    xy, heading = _circle_path(t, speed, rng, cfg)
+    radius = (rng.uniform(0.7, 0.9) if run else rng.uniform(0.45, 0.85)) * cfg.volume_radius
+    xy, heading, lean = _circle_path(t, speed, radius, rng, cfg)
+    a["pelvis_roll"] = a["pelvis_roll"] + lean
     heading = heading + rng.uniform(2, 5) * np.sin(ph)  # pelvis yaw oscillation
     # Flight while the legs are spread most (half of each step): the root rises above floor contact.
     bounce = rng.uniform(0.02, 0.05) * np.maximum(-np.cos(2 * ph), 0.0) ** 2 if run else None
@@ -485,7 +492,8 @@ class SyntheticDataModule(VideoPoseDataModule):
         self.motion_seed, self.noise_seed = int(motion_seed), int(noise_seed)
         self.source_camera_file = require_file(camera_file, "camera file (data.camera_file)").resolve()
         key = digest(
-            CACHE_FORMAT, self.config, self.motion_seed, list(self.clips_per_subject.items()),
+            code_digest(cameras_module, noise_module, mocap_module, sys.modules[__name__]),
+            self.config, self.motion_seed, list(self.clips_per_subject.items()),
             file_digest(self.source_camera_file), self.noise_config, self.noise_seed,
         )
         super().__init__(
