@@ -122,17 +122,17 @@ def _apply(r: np.ndarray, v: np.ndarray) -> np.ndarray:
     return r @ np.asarray(v, dtype=np.float64)
 
 
-def rx(deg: np.ndarray) -> np.ndarray:
+def _rx(deg: np.ndarray) -> np.ndarray:
     """Rotations (N, 3, 3) about x."""
     return _rot(0, deg)
 
 
-def ry(deg: np.ndarray) -> np.ndarray:
+def _ry(deg: np.ndarray) -> np.ndarray:
     """Rotations (N, 3, 3) about y."""
     return _rot(1, deg)
 
 
-def rz(deg: np.ndarray) -> np.ndarray:
+def _rz(deg: np.ndarray) -> np.ndarray:
     """Rotations (N, 3, 3) about z."""
     return _rot(2, deg)
 
@@ -147,32 +147,32 @@ def forward_kinematics(
 ) -> np.ndarray:
     """Joint positions (N, 17, 3) relative to the root, world-aligned, from angle curves in degrees."""
     pos = np.zeros(heading_deg.shape + (NUM_JOINTS, 3))
-    pelvis = rz(heading_deg) @ ry(angles["pelvis_pitch"]) @ rx(angles["pelvis_roll"])  # (N, 3, 3)
+    pelvis = _rz(heading_deg) @ _ry(angles["pelvis_pitch"]) @ _rx(angles["pelvis_roll"])  # (N, 3, 3)
     down, up = np.array([0.0, 0.0, -1.0]), np.array([0.0, 0.0, 1.0])
     for side, (hip, knee, foot), lateral in (("r", (1, 2, 3), -1.0), ("l", (4, 5, 6), 1.0)):
         pos[:, hip] = _apply(pelvis, [0.0, lateral * bones[hip], 0.0])
-        thigh = pelvis @ rx(lateral * angles[f"hip_abd_{side}"]) @ ry(-angles[f"hip_flex_{side}"])
+        thigh = pelvis @ _rx(lateral * angles[f"hip_abd_{side}"]) @ _ry(-angles[f"hip_flex_{side}"])
         pos[:, knee] = pos[:, hip] + _apply(thigh, bones[knee] * down)
-        shin = thigh @ ry(angles[f"knee_{side}"])  # knee flexion swings the shin backwards
+        shin = thigh @ _ry(angles[f"knee_{side}"])  # knee flexion swings the shin backwards
         pos[:, foot] = pos[:, knee] + _apply(shin, bones[foot] * down)
     half = {k: angles[k] / 2 for k in ("spine_twist", "spine_bend", "spine_lat")}
-    segment = rz(half["spine_twist"]) @ ry(half["spine_bend"]) @ rx(half["spine_lat"])  # half per segment
+    segment = _rz(half["spine_twist"]) @ _ry(half["spine_bend"]) @ _rx(half["spine_lat"])  # half per segment
     lower = pelvis @ segment
     pos[:, 7] = _apply(lower, bones[7] * up)
     chest = lower @ segment
     pos[:, 8] = pos[:, 7] + _apply(chest, bones[8] * up)
-    head = chest @ rz(angles["head_yaw"]) @ ry(angles["head_pitch"])
+    head = chest @ _rz(angles["head_yaw"]) @ _ry(angles["head_pitch"])
     pos[:, 9] = pos[:, 8] + _apply(head, bones[9] * _unit_xz(_NECK_TILT))
     pos[:, 10] = pos[:, 9] + _apply(head, bones[10] * _unit_xz(_HEAD_TILT))
     for side, (sho, elb, wri), lateral in (("l", (11, 12, 13), 1.0), ("r", (14, 15, 16), -1.0)):
         clavicle = np.array([0.0, lateral, -_SHOULDER_DROP]) / np.hypot(1.0, _SHOULDER_DROP)
         pos[:, sho] = pos[:, 8] + _apply(chest, bones[sho] * clavicle)
         upper = (
-            chest @ rx(lateral * angles[f"shoulder_abd_{side}"]) @ ry(-angles[f"shoulder_flex_{side}"])
-            @ rz(lateral * angles[f"shoulder_rot_{side}"])
+            chest @ _rx(lateral * angles[f"shoulder_abd_{side}"]) @ _ry(-angles[f"shoulder_flex_{side}"])
+            @ _rz(lateral * angles[f"shoulder_rot_{side}"])
         )
         pos[:, elb] = pos[:, sho] + _apply(upper, bones[elb] * down)
-        fore = upper @ ry(-angles[f"elbow_{side}"])  # elbow flexion swings the forearm forwards
+        fore = upper @ _ry(-angles[f"elbow_{side}"])  # elbow flexion swings the forearm forwards
         pos[:, wri] = pos[:, elb] + _apply(fore, bones[wri] * down)
     return pos
 
