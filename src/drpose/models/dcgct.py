@@ -14,7 +14,9 @@ from torch import Tensor, nn
 
 from drpose.data.skeleton import NUM_JOINTS
 from drpose.models.graph import graph_conv, stgcn_partitions
-from drpose.models.layers import DropPath, FeedForward, JointBatchNorm, JointSelfAttention, check_pose_2d, zero_root
+from drpose.models.layers import (
+    DropPath, FeedForward, JointBatchNorm, JointSelfAttention, check_chunk, check_pose_2d, run_in_chunks, zero_root,
+)
 from drpose.models.registry import register_predictor
 
 
@@ -119,8 +121,12 @@ class DCGCT(nn.Module):
         dropout: float = 0.1,
         gcn_dropout: float = 0.05,
         drop_path: tuple[float, float] = (0.1, 0.3),
+        inference_chunk: int = 256,
     ) -> None:
         super().__init__()
+        if len(drop_path) != 2:
+            raise ValueError(f"DCGCT: drop_path must be (first, last) block rates, got {drop_path!r}")
+        self.inference_chunk = check_chunk(inference_chunk, "DCGCT")
         if not 0 < local_dim < dim:
             raise ValueError(f"DCGCT: local_dim must be in (0, dim={dim}), got {local_dim}")
         self.embed = nn.Linear(2, dim)
@@ -135,6 +141,9 @@ class DCGCT(nn.Module):
     def forward(self, x: Tensor) -> Tensor:
         """(B, 17, 2) normalised 2D -> (B, 17, 3) root-relative metres, joint 0 = 0."""
         check_pose_2d(x, "DCGCT")
+        return run_in_chunks(self, self._lift, self.inference_chunk, x)
+
+    def _lift(self, x: Tensor) -> Tensor:
         h = self.embed(x.transpose(0, 1)) + self.pos_embed  # (J, B, C)
         for block in self.blocks:
             h = block(h)

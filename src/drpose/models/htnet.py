@@ -14,7 +14,9 @@ from torch import Tensor, nn
 
 from drpose.data.skeleton import NUM_JOINTS
 from drpose.models.graph import htnet_adjacency, mix_joints
-from drpose.models.layers import DropPath, FeedForward, JointSelfAttention, check_pose_2d, zero_root
+from drpose.models.layers import (
+    DropPath, FeedForward, JointSelfAttention, check_chunk, check_pose_2d, run_in_chunks, zero_root,
+)
 from drpose.models.registry import register_predictor
 
 # Limbs as (hip or shoulder, knee or elbow, foot or wrist): right leg, left leg, left arm, right arm.
@@ -153,8 +155,12 @@ class HTNet(nn.Module):
         mlp_hidden: int = 1024,
         dropout: float = 0.1,
         drop_path: tuple[float, float] = (0.1, 0.3),
+        inference_chunk: int = 256,
     ) -> None:
         super().__init__()
+        if len(drop_path) != 2:
+            raise ValueError(f"HTNet: drop_path must be (first, last) block rates, got {drop_path!r}")
+        self.inference_chunk = check_chunk(inference_chunk, "HTNet")
         self.embed = nn.Linear(2, dim)
         self.pos_embed = nn.Parameter(torch.zeros(NUM_JOINTS, 1, dim))
         rates = torch.linspace(drop_path[0], drop_path[1], depth).tolist()
@@ -167,6 +173,9 @@ class HTNet(nn.Module):
     def forward(self, x: Tensor) -> Tensor:
         """(B, 17, 2) normalised 2D -> (B, 17, 3) root-relative metres, joint 0 = 0."""
         check_pose_2d(x, "HTNet")
+        return run_in_chunks(self, self._lift, self.inference_chunk, x)
+
+    def _lift(self, x: Tensor) -> Tensor:
         h = self.embed(x.transpose(0, 1)) + self.pos_embed  # (J, B, C)
         for block in self.blocks:
             h = block(h)

@@ -9,7 +9,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from drpose.data.skeleton import NUM_JOINTS
-from drpose.models.layers import check_pose_2d
+from drpose.models.layers import check_chunk, check_pose_2d, run_in_chunks
 from drpose.models.registry import register_predictor
 
 
@@ -33,8 +33,11 @@ class ResidualStage(nn.Module):
 class MartinezMLP(nn.Module):
     """Linear(34->hidden)+BN+ReLU+Dropout -> residual stages -> Linear(hidden->48), root fixed at zero."""
 
-    def __init__(self, hidden: int = 1024, stages: int = 2, dropout: float = 0.5) -> None:
+    def __init__(
+        self, hidden: int = 1024, stages: int = 2, dropout: float = 0.5, inference_chunk: int = 4096
+    ) -> None:
         super().__init__()
+        self.inference_chunk = check_chunk(inference_chunk, "MartinezMLP")
         self.inp = _dense(NUM_JOINTS * 2, hidden, dropout)
         self.stages = nn.Sequential(*(ResidualStage(hidden, dropout) for _ in range(stages)))
         self.out = nn.Linear(hidden, (NUM_JOINTS - 1) * 3)
@@ -42,6 +45,9 @@ class MartinezMLP(nn.Module):
     def forward(self, x: Tensor) -> Tensor:
         """(B, 17, 2) normalised 2D -> (B, 17, 3) root-relative metres, joint 0 = 0."""
         check_pose_2d(x, "MartinezMLP")
+        return run_in_chunks(self, self._lift, self.inference_chunk, x)
+
+    def _lift(self, x: Tensor) -> Tensor:
         b = x.shape[0]
         pose = self.out(self.stages(self.inp(x.reshape(b, -1)))).view(b, NUM_JOINTS - 1, 3)  # (B, 16, 3)
         return F.pad(pose, (0, 0, 1, 0))  # (B, 17, 3), zero root row

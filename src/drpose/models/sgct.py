@@ -11,7 +11,9 @@ from torch import Tensor, nn
 
 from drpose.data.skeleton import NUM_JOINTS
 from drpose.models.graph import bone_adjacency, chebyshev_basis, graph_conv, mix_joints, sym_normalize
-from drpose.models.layers import JointSelfAttention, gated_residual, modulate, sinusoidal_embedding
+from drpose.models.layers import (
+    JointSelfAttention, check_chunk, gated_residual, modulate, run_in_chunks, sinusoidal_embedding,
+)
 from drpose.models.registry import register_refiner
 
 PRM_GATES = ("xy", "xyz")
@@ -87,7 +89,7 @@ class SGCTRefiner(nn.Module):
     """SGCT with the optional pose refinement module (PRM); 1,113,002 parameters by default.
 
     ``prm_gate="xy"`` gates x and y as published (z is the SGCT's); ``"xyz"`` gates all three.
-    In no-grad mode batches above ``inference_chunk`` rows run in chunks to bound memory.
+    In eval mode without gradients, batches run in slices of ``inference_chunk`` rows (same result).
     """
 
     def __init__(
@@ -101,18 +103,16 @@ class SGCTRefiner(nn.Module):
         prm_gate: str = "xy",
         prm_hidden: int = 1024,
         prm_dropout: float = 0.5,
-        inference_chunk: int = 16384,
+        inference_chunk: int = 256,
     ) -> None:
         super().__init__()
         if prm_gate not in PRM_GATES:
             raise ValueError(f"SGCTRefiner: prm_gate must be one of {PRM_GATES}, got {prm_gate!r}")
         if dim % 2:
             raise ValueError(f"SGCTRefiner: dim must be even (sinusoidal time embedding), got {dim}")
-        if inference_chunk < 1:
-            raise ValueError(f"SGCTRefiner: inference_chunk must be >= 1, got {inference_chunk}")
         self.dim = dim
         self.prm_gate = prm_gate
-        self.inference_chunk = inference_chunk
+        self.inference_chunk = check_chunk(inference_chunk, "SGCTRefiner")
         self.input_conv = ChebConv(6, dim, cheb_order)  # [y_bar, y_t] per joint
         self.cond_conv = ChebConv(2, dim, cheb_order)  # 2D pose condition
         self.time_mlp = nn.Sequential(nn.Linear(dim, 2 * dim), nn.SiLU(), nn.Linear(2 * dim, dim))
@@ -148,13 +148,7 @@ class SGCTRefiner(nn.Module):
         """``y0_hat`` (B, 17, 3) from noisy ``y_t`` (B, 17, 3), initial ``y_bar`` (B, 17, 3), 2D ``x`` (B, 17, 2)
         and timesteps ``t`` (B,). The root joint is not zeroed (the caller handles root-relativity)."""
         _check_inputs(y_t, y_bar, x, t)
-        if not torch.is_grad_enabled() and y_t.shape[0] > self.inference_chunk:
-            n = self.inference_chunk
-            return torch.cat([
-                self._refine(y_t[i:i + n], y_bar[i:i + n], x[i:i + n], t[i:i + n])
-                for i in range(0, y_t.shape[0], n)
-            ])
-        return self._refine(y_t, y_bar, x, t)
+        return run_in_chunks(self, self._refine, self.inference_chunk, y_t, y_bar, x, t)
 
     def _refine(self, y_t: Tensor, y_bar: Tensor, x: Tensor, t: Tensor) -> Tensor:
         y_mid = self.intermediate(y_t, y_bar, x, t)

@@ -1,0 +1,12 @@
+# DRPose refiner: SGCT + PRM (SPEC section 5), 1,113,002 parameters with these defaults.
+name: sgct_prm
+dim: 96
+num_layers: 5
+num_heads: 4
+dropout: 0.1
+cheb_order: 2          # K=2: T0, T1, T2
+prm: true
+prm_gate: xy           # xy as published; xyz gates all three coordinates
+prm_hidden: 1024
+prm_dropout: 0.5
+inference_chunk: 256    # rows per slice in eval mode without gradients (same result, cache-friendly)
