@@ -43,3 +43,7 @@ table5:
 	@test -n "$(CKPT)" || (echo "usage: make table5 CKPT=<refiner.ckpt>"; exit 2)
 	$(PY) eval.py -m experiment=table5 ckpt_path=$(CKPT) $(ARGS)
 	@$(PY) -m drpose.tables table5 "$$(ls -td multirun/table5/*/* | head -1)"
+
+# The CMU real-motion benchmark, both protocols (docs/results.md).
+reproduce-cmu:
+	bash scripts/reproduce_cmu.sh

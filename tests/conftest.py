@@ -54,10 +54,14 @@ def compose(config_name: str, tmp_path: Path, overrides: list[str]):
 @pytest.fixture
 def tiny_overrides() -> list[str]:
     """A configuration that trains both stages in seconds."""
-    return [
-        "data=synthetic", "data.num_train_sequences=2", "data.frames_per_sequence=40",
-        "data.num_val_sequences=1", "data.num_test_sequences=1",
-        "stages.predictor.max_epochs=1", "stages.refiner.max_epochs=1",
-        "sampler.H=2", "sampler.K=2", "logger=none", "eval.figures=1",
-        "trainer.enable_progress_bar=false",
-    ]
+    return list(TINY)
+
+
+# Synthetic data of 160 training rows, one epoch per stage, two hypotheses and two steps.
+TINY = (
+    "data=synthetic", "data.train_clips=1", "data.val_clips=1", "data.test_clips=1",
+    "data.generator.frames_per_clip=12", "data.batch_size=64",
+    "stages.predictor.max_epochs=1", "stages.refiner.max_epochs=1",
+    "sampler.H=2", "sampler.K=2", "logger=none", "eval.figures=1",
+    "trainer.enable_progress_bar=false",
+)

@@ -1,0 +1,98 @@
+"""End-to-end behaviour of train.py / eval.py: every predictor/refiner pair trains, eval reproduces the
+training run's test numbers, checkpoints are self-contained and validated."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+import torch
+
+from conftest import TINY, compose
+
+PREDICTORS = ("dcgct", "htnet", "mlp")
+REFINERS = ("sgct_prm", "sgct", "none")
+MODES = ("initial", "p_agg", "j_agg", "oracle_p_best", "oracle_j_best")
+
+
+def _train(tmp_path, *extra):
+    from drpose.train import train
+
+    cfg = compose("train", tmp_path, [*TINY, *extra])
+    return train(cfg), cfg
+
+
+@pytest.mark.parametrize("refiner", REFINERS)
+@pytest.mark.parametrize("predictor", PREDICTORS)
+def test_train_every_pair(tmp_path, predictor, refiner):
+    results, cfg = _train(tmp_path, f"predictor={predictor}", f"refiner={refiner}")
+    run = tmp_path / "train_run"
+    saved = json.loads((run / "results.json").read_text())
+    assert saved["n_samples"] == 2 * 12 * 4  # two test people x one clip x 12 frames x 4 cameras
+    modes = ("initial",) if refiner == "none" else MODES
+    for mode in modes:
+        for key in ("mpjpe", "p_mpjpe", "mpjpe_framewise", "p_mpjpe_framewise"):
+            assert math.isfinite(saved[f"{mode}/{key}"]) and saved[f"{mode}/{key}"] > 0
+    if refiner == "none":
+        assert "p_agg/mpjpe" not in saved
+        assert (run / "checkpoints/predictor/predictor.ckpt").is_file()
+    else:
+        assert (run / "checkpoints/refiner/refiner.ckpt").is_file()
+        # P-Best picks per pose, so it can never be worse than the hypothesis mean of the same poses...
+        # ...frame-wise; and J-Best is never worse than P-Best (a pose is a choice of joints).
+        assert saved["oracle_j_best/mpjpe_framewise"] <= saved["oracle_p_best/mpjpe_framewise"] + 1e-9
+    assert (run / "per_action.csv").read_text().startswith("action,")
+    assert list((run / "figures").glob("*.png"))
+
+
+def test_eval_reproduces_training_results(tmp_path):
+    from drpose.eval import evaluate
+
+    train_results, _ = _train(tmp_path / "t")
+    ckpt = train_results["checkpoint"]
+    cfg = compose("eval", tmp_path / "e", [f"ckpt_path={ckpt}", "sampler.H=2", "sampler.K=2", "logger=none",
+                                           "trainer.enable_progress_bar=false", "eval.figures=0"])
+    eval_results = evaluate(cfg)
+    for key, value in train_results.items():
+        if isinstance(value, float):
+            assert eval_results[key] == pytest.approx(value, abs=1e-9), key
+
+
+def test_eval_data_override_and_bad_key(tmp_path):
+    from drpose.eval import evaluate
+
+    train_results, _ = _train(tmp_path / "t", "refiner=none")
+    ckpt = train_results["checkpoint"]
+    base = [f"ckpt_path={ckpt}", "logger=none", "trainer.enable_progress_bar=false", "eval.figures=0"]
+    res = evaluate(compose("eval", tmp_path / "e", [*base, "data.test_subjects=[S9]"]))
+    assert res["n_samples"] == 12 * 4
+    with pytest.raises(KeyError, match="data.noise is not an option of the checkpoint's dataset"):
+        evaluate(compose("eval", tmp_path / "e2", [*base, "data.noise=none"]))
+
+
+def test_checkpoint_of_another_architecture_names_the_keys(tmp_path):
+    from drpose.checkpoint import load_checkpoint, save_checkpoint
+    from drpose.runner import load_drpose
+
+    train_results, _ = _train(tmp_path, "predictor=mlp", "refiner=sgct")
+    ckpt = load_checkpoint(train_results["checkpoint"])
+    ckpt["cfg"]["refiner"]["num_layers"] = 4  # the weights of layer 4 are now unexpected
+    bad = tmp_path / "other.ckpt"
+    save_checkpoint(ckpt, bad)
+    with pytest.raises(ValueError, match=r"does not fit predictor=mlp refiner=sgct: unexpected keys: refiner\..*4"):
+        load_drpose(bad)
+    torch.save({"state_dict": {}}, tmp_path / "foreign.ckpt")
+    with pytest.raises(ValueError, match="holds no resolved config"):
+        load_drpose(tmp_path / "foreign.ckpt")
+    (tmp_path / "garbage.ckpt").write_bytes(b"not a checkpoint")
+    with pytest.raises(ValueError, match="cannot read checkpoint .*garbage.ckpt safely"):
+        load_drpose(tmp_path / "garbage.ckpt")
+
+
+def test_predictor_ckpt_skips_stage_one(tmp_path):
+    first, _ = _train(tmp_path / "a", "predictor=mlp", "refiner=none")
+    second, _ = _train(tmp_path / "b", "predictor=mlp", f"predictor.ckpt={first['checkpoint']}", "refiner=sgct")
+    # The frozen predictor is the one given: its test numbers are unchanged.
+    assert second["initial/mpjpe"] == pytest.approx(first["initial/mpjpe"], abs=1e-9)
+    assert not (tmp_path / "b" / "train_run" / "checkpoints" / "predictor").exists()
