@@ -155,6 +155,18 @@ def test_graph_conv_matches_the_sum_of_terms(cin: int, cout: int) -> None:
     torch.testing.assert_close(got, expected)
 
 
+@pytest.mark.parametrize("cin, cout", [(6, 16), (16, 3)])
+def test_cheb_conv_matches_the_sum_of_terms(cin: int, cout: int) -> None:
+    torch.manual_seed(0)
+    conv = ChebConv(cin, cout)
+    with torch.no_grad():
+        conv.bias.normal_()
+    x = torch.randn(4, NUM_JOINTS, cin)
+    basis = chebyshev_basis(bone_adjacency()).float()
+    expected = sum(basis[k] @ x @ conv.weight[k] for k in range(3)) + conv.bias  # SPEC 5: sum_k T_k X W_k + b
+    torch.testing.assert_close(conv(x.transpose(0, 1)).transpose(0, 1), expected)
+
+
 def test_partition_conv_bias_reaches_joints_through_the_partitions() -> None:
     conv = PartitionGraphConv(4, 2)
     with torch.no_grad():
@@ -383,6 +395,19 @@ def test_refiner_inference_on_120k_rows() -> None:
     assert out.shape == (120_000, NUM_JOINTS, 3) and torch.isfinite(out).all()
     with torch.inference_mode():
         torch.testing.assert_close(out[-5:], model(*(a[-5:] for a in inputs)), rtol=1e-5, atol=1e-6)
+
+
+def test_models_run_under_bf16_autocast() -> None:
+    torch.manual_seed(0)
+    inputs = refiner_inputs(4)
+    models = [(build_predictor(n), inputs[2:3]) for n in PREDICTORS]
+    models += [(build_refiner(n, **kw), inputs) for n, kw in (("sgct_prm", {}), ("sgct_prm", {"prm_gate": "xyz"}),
+                                                              ("sgct", {}))]
+    for model, args in models:
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            out = model.train()(*args)
+        assert out.shape == (4, NUM_JOINTS, 3) and torch.isfinite(out).all()
+        out.float().sum().backward()
 
 
 # ----------------------------------------------------------------------------- CUDA

@@ -5,6 +5,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
@@ -32,7 +34,16 @@ class ChebConv(nn.Module):
         nn.init.xavier_normal_(self.weight.data.view(order + 1, 1, in_dim, out_dim))
 
     def forward(self, x: Tensor) -> Tensor:  # (J, B, Cin) -> (J, B, Cout)
-        return graph_conv(x, self.basis, self.weight).add_(self.bias)
+        j, b, cin = x.shape
+        if cin > self.weight.shape[-1]:  # narrow output: project first
+            return graph_conv(x, self.basis, self.weight).add_(self.bias)
+        # T0 = I: X W0 + b, then (T_k X) W_k accumulated in place (no layout copy).
+        x2 = x.reshape(j, b * cin)
+        mixed = (self.basis[1:].reshape(-1, j) @ x2).view(-1, j * b, cin)  # (K, J*B, Cin)
+        out = torch.addmm(self.bias, x2.view(j * b, cin), self.weight[0])
+        for k in range(mixed.shape[0]):
+            out.addmm_(mixed[k], self.weight[k + 1].to(out.dtype))  # autocast leaves in-place ops alone
+        return out.view(j, b, -1)
 
 
 class GraphFeedForward(nn.Module):
@@ -52,7 +63,11 @@ class GraphFeedForward(nn.Module):
 
 
 class ConditionedAttentionBlock(nn.Module):
-    """Self-attention and graph feed-forward sublayers, each ``x + g * Drop(f(LN(x) (1 + s) + m))`` (DiT)."""
+    """Self-attention and graph feed-forward sublayers, each ``x + g * Drop(f(LN(x) (1 + s) + m))`` (DiT).
+
+    LN is torch's LayerNorm; the reference's hand-written one divides by the unbiased std + eps, a
+    constant rescale by sqrt((C-1)/C) that the affine weight absorbs.
+    """
 
     def __init__(self, dim: int, num_heads: int, dropout: float) -> None:
         super().__init__()
@@ -66,6 +81,7 @@ class ConditionedAttentionBlock(nn.Module):
 
     def forward(self, x: Tensor, silu_c: Tensor) -> Tensor:  # (J, B, C), (J, B, C)
         shift1, scale1, gate1, shift2, scale2, gate2 = self.modulation(silu_c).chunk(6, dim=-1)
+        # SPEC 5: x = x + gate * Dropout(sublayer(LN(x) * (1 + scale) + shift)), once per sublayer.
         x = gated_residual(x, gate1, self.drop(self.attn(modulate(self.norm_attn(x), shift1, scale1))))
         return gated_residual(x, gate2, self.drop(self.ff(modulate(self.norm_ff(x), shift2, scale2))))
 
@@ -129,17 +145,21 @@ class SGCTRefiner(nn.Module):
 
     def intermediate(self, y_t: Tensor, y_bar: Tensor, x: Tensor, t: Tensor) -> Tensor:
         """The SGCT output ``y_mid`` (B, 17, 3), before the PRM gate."""
-        h = self.input_conv(torch.cat([y_bar, y_t], dim=-1).transpose(0, 1))  # (J, B, C)
+        h = self.input_conv(torch.cat([y_bar, y_t], dim=-1).transpose(0, 1))  # (J, B, C); SPEC 5 input
         time = self.time_mlp(sinusoidal_embedding(t, self.dim))  # (B, C)
-        silu_c = F.silu(self.cond_conv(x.transpose(0, 1)).add_(time))  # (J, B, C), c = time + cond
+        # SPEC 5: c = MLP_t(sinusoidal(t)) + ChebConv(x); only SiLU(c) is used by the modulations.
+        silu_c = F.silu(self.cond_conv(x.transpose(0, 1)).add_(time))  # (J, B, C)
         for attn, cheb in zip(self.attn_blocks, self.cheb_blocks):
             h = cheb(attn(h, silu_c))
-        return self.output_conv(h).transpose(0, 1)  # (B, J, 3)
+        return self.output_conv(h).transpose(0, 1)  # (B, J, 3), y_mid
 
     def gate(self, y_mid: Tensor, y_bar: Tensor) -> Tensor:
         """PRM: ``s * y_mid + (1 - s) * y_bar`` on the gated coordinates, s = MLP([y_mid, y_bar])."""
         b = y_mid.shape[0]
+        # SPEC 5 PRM: MLP over the flattened [y_mid, y_bar] (17 x 6 = 102 values) -> sigmoid gates.
         s = self.prm(torch.cat([y_mid, y_bar], dim=-1).reshape(b, -1)).view(b, NUM_JOINTS, -1)  # (B, 17, 2|3)
+        dt = torch.promote_types(y_mid.dtype, y_bar.dtype)  # autocast may leave y_mid and s in bf16
+        y_mid, y_bar, s = y_mid.to(dt), y_bar.to(dt), s.to(dt)
         if self.prm_gate == "xyz":
             return torch.lerp(y_bar, y_mid, s)
         return torch.cat([torch.lerp(y_bar[..., :2], y_mid[..., :2], s), y_mid[..., 2:]], dim=-1)
@@ -159,7 +179,7 @@ class SGCTRefiner(nn.Module):
 class SGCTOnlyRefiner(SGCTRefiner):
     """:class:`SGCTRefiner` without the PRM by default: the SGCT output is the result."""
 
-    def __init__(self, prm: bool = False, **kwargs) -> None:
+    def __init__(self, prm: bool = False, **kwargs: Any) -> None:
         super().__init__(prm=prm, **kwargs)
 
 
