@@ -19,6 +19,9 @@ seed: 1
 # Resume: "last" (the newest run of this task with a last.ckpt), a run folder, or a last.ckpt path.
 ckpt_path: null
 
+# Extra Lightning callbacks for both stages: {name: {_target_: ..., args}}.
+callbacks: {}
+
 optim:
   lr: 5.0e-4
   amsgrad: true

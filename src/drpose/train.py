@@ -11,6 +11,7 @@ import hydra
 import lightning as L
 from hydra.utils import instantiate
 from lightning.pytorch.callbacks import LearningRateMonitor, ModelCheckpoint
+from lightning.pytorch.utilities.exceptions import SIGTERMException
 from omegaconf import DictConfig
 
 import drpose.config  # noqa: F401  (registers resolvers)
@@ -60,10 +61,15 @@ def fit_stage(name: str, module: L.LightningModule, dm: L.LightningDataModule, c
     )
     loggers = build_loggers(cfg, run_dir, name)
     callbacks = [ckpt_cb, EpochSeed(cfg.seed), SaveOnInterrupt(last)]
+    callbacks += [instantiate(c) for c in (cfg.get("callbacks") or {}).values() if c is not None]
     if loggers:
         callbacks.append(LearningRateMonitor(logging_interval="epoch"))
     trainer = build_trainer(cfg, run_dir, callbacks, max_epochs=max_epochs, loggers=loggers)
-    trainer.fit(module, datamodule=dm, ckpt_path=str(last) if last.is_file() else None)
+    try:
+        trainer.fit(module, datamodule=dm, ckpt_path=str(last) if last.is_file() else None)
+    except SIGTERMException:
+        log.error("SIGTERM: stopped the %s stage cleanly; %s saved, resume with ckpt_path=%s", name, last, run_dir)
+        raise SystemExit(143) from None
     select = cfg.eval.get("select", "best")
     chosen = Path(ckpt_cb.best_model_path) if select == "best" and ckpt_cb.best_model_path else last
     ckpt = load_checkpoint(chosen)

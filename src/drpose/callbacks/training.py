@@ -19,8 +19,11 @@ class EpochSeed(L.Callback):
     def __init__(self, seed: int) -> None:
         self.seed = int(seed)
 
-    def on_train_epoch_start(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
-        torch.manual_seed(self.seed * 1_000_003 + trainer.current_epoch)
+    # Seeded right before the epoch's first batch: the data-loader iterator, created between the epoch-start
+    # hook and the first batch, draws from the global RNG at a moment that differs in a resumed run.
+    def on_train_batch_start(self, trainer: L.Trainer, pl_module: L.LightningModule, batch, batch_idx: int) -> None:
+        if batch_idx == 0:
+            torch.manual_seed(self.seed * 1_000_003 + trainer.current_epoch)
 
 
 class SaveOnInterrupt(L.Callback):
@@ -32,5 +35,5 @@ class SaveOnInterrupt(L.Callback):
     def on_exception(self, trainer: L.Trainer, pl_module: L.LightningModule, exception: BaseException) -> None:
         if trainer.global_step == 0:
             return
-        trainer.save_checkpoint(self.path)
+        trainer.save_checkpoint(self.path, weights_only=False)
         log.warning("training interrupted (%s): saved %s; resume with ckpt_path=last", type(exception).__name__, self.path)
