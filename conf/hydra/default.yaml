@@ -4,14 +4,14 @@ run:
   dir: ${paths.log_dir}/${task_name}/${now:%Y-%m-%d}/${now:%H-%M-%S-%f}
 sweep:
   dir: ${paths.root_dir}/multirun/${task_name}/${now:%Y-%m-%d}/${now:%H-%M-%S-%f}
-  subdir: ${hydra.job.num}_${hydra.job.override_dirname}
+  subdir: ${hydra.job.num}_${drpose_dirname:${hydra.job.override_dirname}}
 job:
   chdir: false
   config:
     override_dirname:
       kv_sep: "="
       item_sep: ","
-      exclude_keys: [ckpt_path, data.root, paths.root_dir, paths.shared_dir, experiment, logger]
+      exclude_keys: [ckpt_path, experiment, logger, trainer.enable_progress_bar, eval.figures, hydra.sweep.dir, paths.root_dir, paths.shared_dir, paths.cache_dir, paths.log_dir]
 callbacks:
   sweep_summary:
     _target_: drpose.callbacks.sweep_summary.SweepSummaryCallback

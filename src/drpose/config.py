@@ -26,11 +26,18 @@ def _wandb_offline() -> bool:
     return os.environ.get("WANDB_MODE", "offline") != "online"
 
 
+def _dirname(text: str, limit: int = 120) -> str:
+    """A folder name from a job's overrides: path separators replaced, long names shortened."""
+    text = str(text).replace("/", "_").replace("\\", "_")
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
 def register_resolvers() -> None:
     """Register drpose's resolvers (idempotent)."""
     OmegaConf.register_new_resolver("drpose_asset", _asset, replace=True)
     OmegaConf.register_new_resolver("drpose_wandb_offline", _wandb_offline, replace=True)
     OmegaConf.register_new_resolver("drpose_root", _project_root, replace=True)
+    OmegaConf.register_new_resolver("drpose_dirname", _dirname, replace=True)
 
 
 register_resolvers()
