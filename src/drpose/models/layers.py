@@ -102,16 +102,22 @@ def zero_root(pose: Tensor) -> Tensor:
     return F.pad(pose[:, 1:], (0, 0, 1, 0))
 
 
-def run_in_chunks(module: nn.Module, fn: Callable[..., Tensor], chunk: int, *rows: Tensor) -> Tensor:
-    """``fn(*rows)``, in slices of ``chunk`` rows when ``module`` is in eval mode without gradients.
+# Rows per slice on accelerators, where large batches pay off: ~3 GB peak for a refiner pass.
+ACCELERATOR_CHUNK = 32768
 
-    Rows are independent then, so the result is the same; slices that stay in cache run ~1.5x faster
-    on CPU than one huge batch and bound memory (a 120k-row refiner pass peaks at a few hundred MB).
+
+def run_in_chunks(module: nn.Module, fn: Callable[..., Tensor], chunk: int, *rows: Tensor) -> Tensor:
+    """``fn(*rows)``, in slices of rows when ``module`` is in eval mode without gradients.
+
+    Rows are independent then, so the result is the same. On CPU, slices of ``chunk`` rows stay in cache
+    and run ~1.5x faster than one big batch; elsewhere slices are at least ``ACCELERATOR_CHUNK`` rows.
+    Either way memory stays bounded (a 120k-row refiner pass on CPU peaks at a few hundred MB).
     """
     n = rows[0].shape[0]
-    if module.training or torch.is_grad_enabled() or n <= chunk:
+    step = chunk if rows[0].device.type == "cpu" else max(chunk, ACCELERATOR_CHUNK)
+    if module.training or torch.is_grad_enabled() or n <= step:
         return fn(*rows)
-    return torch.cat([fn(*(r[i:i + chunk] for r in rows)) for i in range(0, n, chunk)])
+    return torch.cat([fn(*(r[i:i + step] for r in rows)) for i in range(0, n, step)])
 
 
 def check_chunk(chunk: int, where: str) -> int:
