@@ -47,8 +47,11 @@ PRM_PARAMS = (102 * 1024 + 1024) + (1024 * 34 + 34)  # Linear(102,1024), Linear(
 
 @pytest.mark.parametrize("name, expected", [("dcgct", 2_069_827), ("htnet", 3_048_489), ("mlp", MLP_PARAMS)])
 def test_predictor_parameter_counts(name: str, expected: int) -> None:
-    assert n_params(build_predictor(name)) == expected  # SPEC section 4 (MLP: ~4.3M)
-    assert MLP_PARAMS == 4_293_680
+    assert n_params(build_predictor(name)) == expected  # SPEC section 4
+
+
+def test_mlp_has_the_martinez_size() -> None:
+    assert MLP_PARAMS == 4_293_680  # "~4.3M parameters" (SPEC section 4)
 
 
 def test_refiner_parameter_counts() -> None:

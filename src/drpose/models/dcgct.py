@@ -100,11 +100,11 @@ class DualChainBlock(nn.Module):
         self.drop_path = DropPath(drop_path)
 
     def forward(self, x: Tensor) -> Tensor:  # (J, B, C)
-        x1, x2 = x.split(self.split, dim=-1)
+        x1, x2 = x.split(self.split, dim=-1)  # SPEC 4: channels 32 | 128
         f = torch.cat([self.local1(x1), self.global2(x2)], dim=-1)  # first module of each chain
-        f1, f2 = (f + self.fusion(self.norm_fusion(f))).split(self.split, dim=-1)
+        f1, f2 = (f + self.fusion(self.norm_fusion(f))).split(self.split, dim=-1)  # f' = f + MLP(LN(f))
         y1, y2 = f.split(self.split, dim=-1)
-        x = torch.cat([self.global1(y1 + f1), self.local2(y2 + f2)], dim=-1) + f
+        x = torch.cat([self.global1(y1 + f1), self.local2(y2 + f2)], dim=-1) + f  # second modules, + f
         return x + self.drop_path(self.mlp(self.norm_mlp(x)))
 
 

@@ -89,6 +89,7 @@ class LimbPooling(nn.Module):
         limbs = limbs.permute(0, 2, 1, 3).reshape(len(LIMBS), b, self.span * c)  # (4, B, span*C)
         p = self.drop_path(F.gelu(self.conv(limbs)))  # (4, B, C)
         p = p + self.drop_path(self.mlp(self.norm_mlp(p)))
+        # Each limb feeds its own distal joints (the public code swaps the arms in its 3-joint branch).
         return n.index_copy(0, self.distal, p.index_select(0, self.source))
 
 
@@ -136,7 +137,7 @@ class HierarchicalBlock(nn.Module):
     def forward(self, x: Tensor) -> Tensor:  # (J, B, C)
         x_joint, x_part, x_body = x.chunk(3, dim=-1)
         x_joint = self.joint(x_joint)
-        x_part = self.part(x_part + x_joint)
+        x_part = self.part(x_part + x_joint)  # SPEC 4: each stream adds the previous stream's output
         x_body = self.body(x_body + x_part)
         h = torch.cat([x_joint, x_part, x_body], dim=-1)
         return h + self.drop_path(self.mlp(self.norm_mlp(h)))
