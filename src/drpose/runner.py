@@ -52,7 +52,11 @@ def build_loggers(cfg: DictConfig, run_dir: Path, stage: str) -> list[Any]:
 
 
 def build_trainer(cfg: DictConfig, run_dir: Path, callbacks: list[Any], max_epochs: int, loggers=None, **kw: Any) -> L.Trainer:
-    """A Lightning Trainer from the ``trainer`` group, with atomic/safe checkpoint IO."""
+    """A Lightning Trainer from the ``trainer`` group, with atomic/safe checkpoint IO and rich progress bars."""
+    if cfg.trainer.get("enable_progress_bar", True):
+        from lightning.pytorch.callbacks import RichProgressBar
+
+        callbacks = [*callbacks, RichProgressBar()]
     return instantiate(
         cfg.trainer, max_epochs=max_epochs, callbacks=callbacks, logger=loggers if loggers else False,
         default_root_dir=str(run_dir), plugins=[AtomicCheckpointIO()], **kw,
