@@ -1,0 +1,116 @@
+"""The benchmark (`python -m drpose.bench`): CLI parsing, FLOP counting, and a --quick run's bench.json.
+
+Nothing here asserts on speed: only the layout, positivity and identities that hold on any machine.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+import torch
+import torch.nn.functional as F
+
+from drpose import bench
+
+
+def test_parse_grid_pairs_and_errors() -> None:
+    assert bench.parse_grid("200x100") == [(200, 100)]
+    assert bench.parse_grid("1x1, 10X10") == [(1, 1), (10, 10)]
+    for bad in ("200-100", "0x5", "10x", "axb"):
+        with pytest.raises(ValueError, match=rf"--grid: expected HxK pairs .* got '{bad}'"):
+            bench.parse_grid(bad)
+
+
+def test_cli_rejects_bad_options(capsys: pytest.CaptureFixture[str], tmp_path) -> None:
+    with pytest.raises(SystemExit):
+        bench.parse_args(["--threads", "0"])
+    assert "--threads must be >= 1, got 0" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        bench.parse_args(["--ckpt", str(tmp_path / "missing.ckpt")])
+    assert f"--ckpt {tmp_path / 'missing.ckpt'}: no such file" in capsys.readouterr().err
+    if not torch.cuda.is_available():
+        with pytest.raises(SystemExit):
+            bench.parse_args(["--device", "cuda"])
+        assert "--device cuda: torch sees no CUDA device" in capsys.readouterr().err
+
+
+def test_count_flops_matches_hand_counts() -> None:
+    # Linear (B, in) -> (B, out): 2 * B * in * out multiply-adds counted as 2 FLOPs each.
+    layer = torch.nn.Linear(6, 5)
+    assert bench.count_flops(lambda: layer(torch.randn(7, 6))) == 2 * 7 * 6 * 5
+    # Attention (B, h, J, d): Q K^T and A V, each 2 * B * h * J * J * d (the CPU kernel is counted too).
+    q = torch.randn(3, 4, 17, 24)
+    assert bench.count_flops(lambda: F.scaled_dot_product_attention(q, q, q)) == 2 * (2 * 3 * 4 * 17 * 17 * 24)
+
+
+def test_median_rate_is_bounded_by_the_work_time() -> None:
+    # Each call sleeps >= 10 ms, so no repeat can exceed 100 items per 10 ms (whatever the machine load).
+    import time
+
+    calls = []
+    rate = bench.median_rate(lambda: (calls.append(1), time.sleep(0.01)), 100, torch.device("cpu"), min_time=0.05)
+    assert 0 < rate <= 100 / 0.01
+    assert len(calls) >= 1 + 1  # warm-up + at least one timed repeat
+
+
+@pytest.fixture(scope="module")
+def quick_result(tmp_path_factory) -> dict:
+    tmp = tmp_path_factory.mktemp("bench")
+    out = tmp / "bench.json"
+    threads = torch.get_num_threads()
+    try:
+        bench.main(["--quick", "--threads", "1", "--out", str(out), "--cache-dir", str(tmp / "cache")])
+    finally:
+        torch.set_num_threads(threads)
+    return json.loads(out.read_text())
+
+
+def _positive(value) -> bool:
+    return isinstance(value, (int, float)) and math.isfinite(value) and value > 0
+
+
+def test_quick_run_layout(quick_result: dict) -> None:
+    r = quick_result
+    assert set(r["machine"]) >= {"device", "threads", "torch", "fp32_matmul_gflops", "bf16_matmul_gflops"}
+    assert r["machine"]["device"] == "cpu" and r["machine"]["threads"] == 1
+    assert r["machine"]["torch"] == torch.__version__
+    assert _positive(r["machine"]["fp32_matmul_gflops"]) and _positive(r["machine"]["bf16_matmul_gflops"])
+    assert [(s["H"], s["K"]) for s in r["sampling"]] == [(1, 1), (10, 1), (1, 10), (10, 10)]
+    for s in r["sampling"]:
+        assert set(s) >= {"H", "K", "batch", "flip", "poses_per_s", "gflops", "fraction_of_fp32_matmul"}
+        assert s["flip"] is True and s["batch"] == 4
+        assert all(_positive(s[k]) for k in ("poses_per_s", "gflops", "fraction_of_fp32_matmul"))
+    assert r["training"]["batch"] == 32 and _positive(r["training"]["samples_per_s"])
+    assert r["predictor"]["name"] == "dcgct" and _positive(r["predictor"]["poses_per_s"])
+    assert _positive(r["peak_memory_mb"])
+    assert set(r["naive"]) >= {"H", "K", "poses_per_s"} and (r["naive"]["H"], r["naive"]["K"]) == (10, 1)
+    assert _positive(r["naive"]["poses_per_s"])
+    b = r["bf16"]
+    assert set(b) >= {"poses_per_s", "mpjpe_fp32", "mpjpe_bf16", "delta_mm"}
+    assert _positive(b["poses_per_s"]) and _positive(b["mpjpe_fp32"]) and _positive(b["mpjpe_bf16"])
+    assert b["delta_mm"] == pytest.approx(b["mpjpe_bf16"] - b["mpjpe_fp32"])
+    assert r["refiner_profile"] and all(_positive(e["self_ms"]) for e in r["refiner_profile"][:3])
+
+
+def test_quick_run_identities(quick_result: dict) -> None:
+    r = quick_result
+    fp32 = r["machine"]["fp32_matmul_gflops"]
+    for s in r["sampling"] + r["scaling"]:
+        assert s["fraction_of_fp32_matmul"] == pytest.approx(s["gflops"] / fp32)
+        assert s["gflops"] == pytest.approx(s["poses_per_s"] * s["mflop_per_pose"] / 1e3)
+    # SPEC 6 cost: per pose, 2 predictor passes + 2 H K refiner passes (flip TTA in every step). Differences
+    # between rows cancel the predictor: exactly 2 (H K - 1) refiner passes more than H = K = 1.
+    ref = r["refiner"]["mflop_per_pose"]
+    base = r["sampling"][0]
+    for s in r["sampling"] + r["scaling"]:
+        assert s["mflop_per_pose"] - base["mflop_per_pose"] == pytest.approx(2 * (s["H"] * s["K"] - 1) * ref, rel=1e-6)
+    assert base["mflop_per_pose"] == pytest.approx(2 * r["predictor"]["mflop_per_pose"] + 2 * ref, rel=0.01)
+    # The naive path does the same arithmetic as the batched one.
+    naive_row = next(s for s in r["sampling"] if (s["H"], s["K"]) == (10, 1))
+    assert r["naive"]["mflop_per_pose"] == pytest.approx(naive_row["mflop_per_pose"], rel=1e-6)
+    assert r["speedup_vs_naive"] == pytest.approx(naive_row["poses_per_s"] / r["naive"]["poses_per_s"])
+    for s in r["scaling"]:
+        assert s["poses_x_HK_per_s"] == pytest.approx(s["poses_per_s"] * s["H"] * s["K"])
+    assert [(s["H"] * s["K"]) / (r["scaling"][0]["H"] * r["scaling"][0]["K"]) for s in r["scaling"]] == [1, 4, 4]
