@@ -55,22 +55,26 @@ def fit_stage(name: str, module: L.LightningModule, dm: L.LightningDataModule, c
     """Train one stage (resuming from its last.ckpt if present); return the selected state and its info."""
     stage_dir = run_dir / "checkpoints" / name
     last = stage_dir / "last.ckpt"
+    validate = dm.has_split("val")
+    if not validate:
+        log.warning("%s stage: the dataset has no validation split, so no model selection: the last epoch is kept", name)
     ckpt_cb = ModelCheckpoint(
-        dirpath=stage_dir, filename="best", monitor="val/mpjpe", mode="min", save_last=True, save_top_k=1,
-        auto_insert_metric_name=False, enable_version_counter=False,
+        dirpath=stage_dir, filename="best", monitor="val/mpjpe" if validate else None, mode="min", save_last=True,
+        save_top_k=1 if validate else 0, auto_insert_metric_name=False, enable_version_counter=False,
     )
     loggers = build_loggers(cfg, run_dir, name)
     callbacks = [ckpt_cb, EpochSeed(cfg.seed), SaveOnInterrupt(last)]
     callbacks += [instantiate(c) for c in (cfg.get("callbacks") or {}).values() if c is not None]
     if loggers:
         callbacks.append(LearningRateMonitor(logging_interval="epoch"))
-    trainer = build_trainer(cfg, run_dir, callbacks, max_epochs=max_epochs, loggers=loggers)
+    trainer = build_trainer(cfg, run_dir, callbacks, max_epochs=max_epochs, loggers=loggers,
+                            **({} if validate else {"limit_val_batches": 0}))
     try:
         trainer.fit(module, datamodule=dm, ckpt_path=str(last) if last.is_file() else None)
     except SIGTERMException:
         log.error("SIGTERM: stopped the %s stage cleanly; %s saved, resume with ckpt_path=%s", name, last, run_dir)
         raise SystemExit(143) from None
-    select = cfg.eval.get("select", "best")
+    select = cfg.eval.get("select", "best") if validate else "last"
     chosen = Path(ckpt_cb.best_model_path) if select == "best" and ckpt_cb.best_model_path else last
     ckpt = load_checkpoint(chosen)
     score = ckpt_cb.best_model_score

@@ -53,7 +53,13 @@ class PoseDataModule(L.LightningDataModule):
     def load_split(self, split: str) -> PoseArrays:
         """All rows of ``split`` ('train', 'val' or 'test'), before ``limit`` is applied."""
 
+    def has_split(self, split: str) -> bool:
+        """Whether ``split`` is configured (a dataset may have no validation split)."""
+        return split in SPLITS
+
     def split_arrays(self, split: str) -> PoseArrays:
+        if self.limit is not None and self.limit < 1:
+            raise ValueError(f"data.limit must be a positive number of rows (or null), got {self.limit}")
         arrays = self.load_split(split)
         if len(arrays) == 0:
             raise ValueError(f"{type(self).__name__}: the {split} split is empty after filtering")
@@ -67,7 +73,7 @@ class PoseDataModule(L.LightningDataModule):
     def setup(self, stage: str | None = None) -> None:
         wanted = {"fit": ("train", "val"), "validate": ("val",), "test": ("test",), "predict": ("test",)}
         for split in wanted.get(stage, SPLITS) if stage else SPLITS:
-            if split not in self.datasets:
+            if split not in self.datasets and self.has_split(split):
                 flip = split == "train" and self.flip_train
                 self.datasets[split] = PoseDataset(self.split_arrays(split), flip=flip)
 
@@ -87,7 +93,9 @@ class PoseDataModule(L.LightningDataModule):
     def train_dataloader(self) -> DataLoader:
         return self._loader("train", True, self.batch_size)
 
-    def val_dataloader(self) -> DataLoader:
+    def val_dataloader(self) -> DataLoader | list:
+        if not self.has_split("val"):
+            return []
         return self._loader("val", False, self.eval_batch_size)
 
     def test_dataloader(self) -> DataLoader:

@@ -335,6 +335,11 @@ class VideoPoseDataModule(PoseDataModule):
             held[subject] = clips[n - 1 :: n]
         return held
 
+    def has_split(self, split: str) -> bool:
+        if split == "val":
+            return bool(self.val_subjects) or self.val_clip_every > 0
+        return super().has_split(split)
+
     def load_split(self, split: str) -> PoseArrays:
         """Rows of 'train', 'val' or 'test' (see the class docstring for the validation rule)."""
         held = [(s, a) for s, clips in self.held_out_clips().items() for a in clips]

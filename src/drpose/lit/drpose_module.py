@@ -85,7 +85,7 @@ class DRPoseModule(L.LightningModule):
     def on_fit_start(self) -> None:
         """Cache the frozen predictor's outputs once per split (it is deterministic in eval mode)."""
         dm = self.trainer.datamodule
-        for split in ("train", "val"):
+        for split in [s for s in ("train", "val") if dm.has_split(s)]:
             ds = dm.dataset(split)
             n = ds.n
             init = predict_dataset(self.predictor, ds.tensors["pose_2d"][:n])  # (N, 17, 3)
