@@ -42,5 +42,5 @@ def test_unknown_subject_is_named(tmp_path):
 def test_unknown_config_name_lists_the_options(tmp_path):
     from hydra.errors import MissingConfigException
 
-    with pytest.raises(MissingConfigException, match="predictor.*dcgct"):
+    with pytest.raises(MissingConfigException, match=r"(?s)predictor/resnet.*dcgct.*htnet.*mlp"):
         compose("train", tmp_path, ["predictor=resnet"])
