@@ -55,9 +55,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("table", choices=["table4", "table5"])
     parser.add_argument("sweep_dir")
     parser.add_argument("--metric", default="mpjpe", help="table5 metric: mpjpe or p_mpjpe")
+    parser.add_argument("--plot", default=None, help="table5: also plot j_agg and p_agg error against H and K")
     args = parser.parse_args(argv)
     rows = read_summary(args.sweep_dir)
     print(table5(rows, args.metric) if args.table == "table5" else table4(rows))
+    if args.plot and args.table == "table5":
+        from drpose.vis import plot_error_vs_hk
+
+        summary = Path(args.sweep_dir) / "summary.csv"
+        for mode in ("j_agg", "p_agg"):
+            out = Path(args.plot).with_name(f"{Path(args.plot).stem}_{mode}{Path(args.plot).suffix or '.png'}")
+            plot_error_vs_hk(summary, metric=f"{mode}/{args.metric}", path=out)
+            print(f"plot: {out}")
     return 0
 
 
