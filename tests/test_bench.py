@@ -114,3 +114,34 @@ def test_quick_run_identities(quick_result: dict) -> None:
     for s in r["scaling"]:
         assert s["poses_x_HK_per_s"] == pytest.approx(s["poses_per_s"] * s["H"] * s["K"])
     assert [(s["H"] * s["K"]) / (r["scaling"][0]["H"] * r["scaling"][0]["K"]) for s in r["scaling"]] == [1, 4, 4]
+
+
+def test_comparisons_on_hand_made_numbers() -> None:
+    result = {
+        "machine": {"fp32_matmul_gflops": 100.0, "bf16_matmul_gflops": None},
+        "sampling": [{"H": 10, "K": 10, "batch": 512, "precision": "fp32", "poses_per_s": 9.6, "gflops": 50.0}],
+        "scaling": [],
+        "refiner": {"batch": 1024, "poses_per_s": 2200.0, "gflops": 40.0},
+        "predictor": {"batch": 256, "poses_per_s": 900.0, "gflops": 60.0},  # not the public code's batch 1024
+        "training": {"batch": 512, "samples_per_s": 800.0, "gflops": 30.0},
+        "naive": {"H": 10, "K": 10, "poses_per_s": 4.8},
+        "bf16": None,
+    }
+    bench.add_comparisons(result)
+    # SPEC 10: H=10,K=10 4.8 poses/s, training 250 samples/s, one refiner pass 1,100 poses/s.
+    assert result["ratios_vs_public_code"] == pytest.approx({"sampling_H10_K10": 2.0, "training": 3.2,
+                                                             "refiner_pass": 2.0})
+    assert result["sampling"][0]["fraction_of_fp32_matmul"] == pytest.approx(0.5)
+    assert result["refiner"]["fraction_of_fp32_matmul"] == pytest.approx(0.4)
+    assert result["speedup_vs_naive"] == pytest.approx(2.0)
+    targets = result["targets"]
+    assert targets["sampling_H10_K10"]["target"] == pytest.approx(14.4) and not targets["sampling_H10_K10"]["met"]
+    assert targets["refiner_fraction_of_fp32_matmul"]["met"] and targets["training"]["met"]
+
+
+def test_report_names_every_measurement(quick_result: dict) -> None:
+    text = bench.format_report(quick_result)
+    for label in ("sampling H=10 K=10 B=4 flip fp32", "training B=32", "refiner pass sgct_prm", "predictor dcgct",
+                  "naive refine_naive H=10 K=1", "scaling (batch 1)", "bf16 sampling H=1 K=10", "peak memory",
+                  "top ops of one refiner pass"):
+        assert label in text

@@ -42,15 +42,16 @@ from drpose.runner import load_drpose
 
 CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
 DEFAULT_GRID = ((1, 1), (10, 1), (1, 10), (10, 10))
-# SPEC section 10: the public code on this kind of machine (2 CPU cores, fp32, 2 threads, batch 512, flip
-# TTA on); DC-GCT is quoted as 1,000-1,300 poses/s, the middle is used.
+# SPEC section 10: the public code on this kind of machine (2 CPU cores, fp32, 2 threads, flip TTA on), as
+# (rate, batch); DC-GCT is quoted as 1,000-1,300 poses/s, the middle is used. Ratios need the same batch.
 PUBLIC_CODE = {
-    "sampling_H1_K1": 300.0, "sampling_H10_K1": 45.0, "sampling_H1_K10": 57.0, "sampling_H10_K10": 4.8,
-    "training": 250.0, "refiner_pass": 1100.0, "predictor": 1150.0,
+    "sampling_H1_K1": (300.0, 512), "sampling_H10_K1": (45.0, 512), "sampling_H1_K10": (57.0, 512),
+    "sampling_H10_K10": (4.8, 512), "training": (250.0, 512), "refiner_pass": (1100.0, 1024),
+    "predictor": (1150.0, 1024),
 }
 # The targets: sampling H=10, K=10 at >= 3x the public code, the refiner at >= 35% of the fp32
 # matmul rate, refiner training at >= 750 samples/s.
-TARGETS = {"sampling_H10_K10": 3 * PUBLIC_CODE["sampling_H10_K10"], "refiner_fraction_of_fp32_matmul": 0.35,
+TARGETS = {"sampling_H10_K10": 3 * PUBLIC_CODE["sampling_H10_K10"][0], "refiner_fraction_of_fp32_matmul": 0.35,
            "training": 750.0}
 
 
@@ -317,7 +318,7 @@ def bench_training(module: DRPoseModule, dm: L.LightningDataModule, args: argpar
                            "max_epochs": args.train_epochs, "logger": False, "enable_checkpointing": False,
                            "enable_progress_bar": False, "limit_val_batches": 0, "callbacks": [probe]})
     trainer.fit(module, datamodule=dm)
-    module.eval()
+    module.to(device).eval()  # Lightning's teardown moves the model to the CPU
     if len(probe.stamps) < 2:
         raise ValueError(f"bench: training needs at least 2 steps to time one, got {len(probe.stamps)} "
                          f"({len(dm.dataset('train'))} rows at batch {dm.batch_size})")
@@ -370,19 +371,18 @@ def add_comparisons(result: dict[str, Any]) -> None:
         row["fraction_of_fp32_matmul"] = row["gflops"] / fp32
     if result["bf16"] and bf16:
         result["bf16"]["fraction_of_bf16_matmul"] = result["bf16"]["gflops"] / bf16
-    ours = {f"sampling_H{r['H']}_K{r['K']}": r["poses_per_s"] for r in result["sampling"] if r["precision"] == "fp32"
-            and r["batch"] == 512}
-    ours.update(training=result["training"]["samples_per_s"], refiner_pass=result["refiner"]["poses_per_s"],
-                predictor=result["predictor"]["poses_per_s"])
-    result["ratios_vs_public_code"] = {k: ours[k] / v for k, v in PUBLIC_CODE.items() if k in ours}
+    ours = {f"sampling_H{r['H']}_K{r['K']}": r for r in result["sampling"] if r["precision"] == "fp32"}
+    ours.update(training=result["training"], refiner_pass=result["refiner"], predictor=result["predictor"])
+    rate = lambda row: row.get("poses_per_s", row.get("samples_per_s"))  # noqa: E731
+    result["ratios_vs_public_code"] = {k: rate(ours[k]) / v for k, (v, batch) in PUBLIC_CODE.items()
+                                       if k in ours and ours[k]["batch"] == batch}
     naive = result["naive"]
     batched = [r for r in result["sampling"] if (r["H"], r["K"], r["precision"]) == (naive["H"], naive["K"], "fp32")]
     if batched:
         result["speedup_vs_naive"] = batched[0]["poses_per_s"] / naive["poses_per_s"]
-    achieved = {"sampling_H10_K10": ours.get("sampling_H10_K10"), "training": ours["training"],
+    achieved = {"sampling_H10_K10": rate(ours["sampling_H10_K10"]), "training": rate(ours["training"]),
                 "refiner_fraction_of_fp32_matmul": result["refiner"]["fraction_of_fp32_matmul"]}
-    result["targets"] = {k: {"target": v, "achieved": achieved[k], "met": achieved[k] is not None and achieved[k] >= v}
-                         for k, v in TARGETS.items()}
+    result["targets"] = {k: {"target": v, "achieved": achieved[k], "met": achieved[k] >= v} for k, v in TARGETS.items()}
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
@@ -455,12 +455,15 @@ def format_report(r: dict[str, Any]) -> str:
     bf = "n/a" if m["bf16_matmul_gflops"] is None else f"{m['bf16_matmul_gflops']:.0f}"
     lines = [f"drpose bench: {m['device']} ({m['device_name']}), {m['threads']} threads, torch {m['torch']}, "
              f"load average {m['load_average_before'][0]:.1f} -> {m['load_average_after'][0]:.1f}",
-             f"matmul {m['matmul_n']}^3: fp32 {m['fp32_matmul_gflops']:.0f} GFLOP/s, bf16 {bf} GFLOP/s", "",
-             f"{'measurement':<38}{'rate /s':>11}{'MFLOP/pose':>12}{'GFLOP/s':>9}{'of fp32 mm':>11}{'public':>9}{'ratio':>7}"]
+             f"matmul {m['matmul_n']}^3: fp32 {m['fp32_matmul_gflops']:.0f} GFLOP/s, bf16 {bf} GFLOP/s"]
+    if max(m["load_average_before"][0], m["load_average_after"][0]) > m["cpu_count"]:
+        lines.append(f"note: load average above {m['cpu_count']} cores: the machine was shared, rates are below "
+                     "what an idle machine gives (compare the fractions of the matmul rate)")
+    lines += ["", f"{'measurement':<38}{'rate /s':>11}{'MFLOP/pose':>12}{'GFLOP/s':>9}{'of fp32 mm':>11}{'public':>9}{'ratio':>7}"]
     ratios = r["ratios_vs_public_code"]
 
     def line(label: str, row: dict[str, Any], rate: float, key: str) -> str:
-        pub = f"{PUBLIC_CODE[key]:>9.1f}{ratios[key]:>6.2f}x" if key in ratios else f"{'':>16}"
+        pub = f"{PUBLIC_CODE[key][0]:>9.1f}{ratios[key]:>6.2f}x" if key in ratios else f"{'':>16}"
         mflop = row.get("mflop_per_pose", row.get("mflop_per_sample"))
         return f"{label:<38}{rate:>11.1f}{mflop:>12.1f}{row['gflops']:>9.1f}{row['fraction_of_fp32_matmul']:>10.1%}{pub}"
 
@@ -484,7 +487,7 @@ def format_report(r: dict[str, Any]) -> str:
                   f"test MPJPE fp32 {b['mpjpe_fp32']:.3f} mm, bf16 {b['mpjpe_bf16']:.3f} mm, delta {b['delta_mm']:+.3f} mm"]
     lines += ["", f"peak memory {r['peak_memory_mb']:.0f} MB", "targets: " + ", ".join(
         f"{k} {v['achieved']:.3g} vs {v['target']:.3g} ({'met' if v['met'] else 'NOT met'})"
-        for k, v in r["targets"].items() if v["achieved"] is not None), "", "top ops of one refiner pass:"]
+        for k, v in r["targets"].items()), "", "top ops of one refiner pass:"]
     lines += [f"  {e['op']:<52}{e['self_ms']:>9.1f} ms{e['share']:>7.1%}{e['calls']:>6}" for e in r["refiner_profile"]]
     return "\n".join(lines)
 
