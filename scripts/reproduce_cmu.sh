@@ -8,13 +8,16 @@ PY=${PY:-.venv/bin/python}
 PROTOCOLS=${PROTOCOLS:-"detector gt"}
 # Table 5 on fixed, evenly spaced test subsets (stated in the tables): H=200 or K=100 cost 200x-2000x
 # more than H=1, K=1.
-T5_LIMIT_K1=${T5_LIMIT_K1:-2000}
-T5_LIMIT_K100=${T5_LIMIT_K100:-64}
+T5_LIMIT_K1=${T5_LIMIT_K1:-1000}
+T5_LIMIT_K100=${T5_LIMIT_K100:-16}
 mkdir -p docs/results
 for kp in $PROTOCOLS; do
   run=outputs/cmu/$kp
-  rm -rf "$run"
-  $PY train.py experiment=cmu data.keypoints=$kp hydra.run.dir=$run trainer.enable_progress_bar=false
+  # SKIP_TRAIN=1 re-evaluates the models of an earlier run instead of training again.
+  if [ "${SKIP_TRAIN:-0}" != 1 ]; then
+    rm -rf "$run"
+    $PY train.py experiment=cmu data.keypoints=$kp hydra.run.dir=$run trainer.enable_progress_bar=false
+  fi
   mkdir -p checkpoints/cmu/$kp
   cp "$run/checkpoints/predictor/predictor.ckpt" "$run/checkpoints/refiner/refiner.ckpt" checkpoints/cmu/$kp/
   cp "$run/results.json" docs/results/cmu_${kp}_h1k1.json
