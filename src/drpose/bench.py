@@ -465,7 +465,7 @@ def format_report(r: dict[str, Any]) -> str:
     def line(label: str, row: dict[str, Any], rate: float, key: str) -> str:
         pub = f"{PUBLIC_CODE[key][0]:>9.1f}{ratios[key]:>6.2f}x" if key in ratios else f"{'':>16}"
         mflop = row.get("mflop_per_pose", row.get("mflop_per_sample"))
-        return f"{label:<38}{rate:>11.1f}{mflop:>12.1f}{row['gflops']:>9.1f}{row['fraction_of_fp32_matmul']:>10.1%}{pub}"
+        return f"{label:<38}{rate:>11.4g}{mflop:>12.1f}{row['gflops']:>9.1f}{row['fraction_of_fp32_matmul']:>10.1%}{pub}"
 
     for s in r["sampling"]:
         lines.append(line(f"sampling H={s['H']} K={s['K']} B={s['batch']} flip {s['precision']}", s, s["poses_per_s"],
