@@ -69,9 +69,10 @@ class Sizes:
     min_time: float  # seconds of repeats per measurement after the warm-up
 
 
-FULL = Sizes(batch=512, scaling_batch=8, scaling_grid=((10, 10), (40, 10), (10, 40)), pass_batch=1024, train_batch=512, matmul_n=2048, data_limit=None,
-             min_time=3.0)
-QUICK = Sizes(batch=4, scaling_batch=1, scaling_grid=((2, 2), (8, 2), (2, 8)), pass_batch=64, train_batch=32, matmul_n=256, data_limit=32, min_time=0.0)
+FULL = Sizes(batch=512, scaling_batch=8, scaling_grid=((10, 10), (40, 10), (10, 40)), pass_batch=1024,
+             train_batch=512, matmul_n=2048, data_limit=None, min_time=3.0)
+QUICK = Sizes(batch=4, scaling_batch=1, scaling_grid=((2, 2), (8, 2), (2, 8)), pass_batch=64, train_batch=32,
+              matmul_n=256, data_limit=32, min_time=0.0)
 
 
 def parse_grid(text: str) -> list[tuple[int, int]]:
@@ -193,7 +194,8 @@ def build_module(args: argparse.Namespace, device: torch.device) -> DRPoseModule
     cfg = {
         "predictor": plain("predictor", args.predictor), "refiner": plain("refiner", args.refiner),
         "diffusion": plain("diffusion", "cosine"), "sampler": plain("sampler", "default"),
-        "optim": OmegaConf.to_container(train.optim), "stages": {"refiner": OmegaConf.to_container(train.stages.refiner)},
+        "optim": OmegaConf.to_container(train.optim),
+        "stages": {"refiner": OmegaConf.to_container(train.stages.refiner)},
     }
     torch.manual_seed(args.seed)
     return DRPoseModule(cfg).to(device).eval()
@@ -250,7 +252,8 @@ def bench_pass(fn: Callable[[], Any], rows: int, device: torch.device, min_time:
     with torch.inference_mode():
         flops = count_flops(fn)
         rate = median_rate(fn, rows, device, min_time)
-    return {"batch": rows, "poses_per_s": rate, "mflop_per_pose": flops / rows / 1e6, "gflops": rate * flops / rows / 1e9}
+    return {"batch": rows, "poses_per_s": rate, "mflop_per_pose": flops / rows / 1e6,
+            "gflops": rate * flops / rows / 1e9}
 
 
 def refiner_inputs(module: DRPoseModule, x: torch.Tensor, seed: int) -> tuple[torch.Tensor, ...]:
@@ -291,7 +294,8 @@ class TrainingProbe(L.Callback):
         self.counter: FlopCounterMode | None = None
         self.step_flops: tuple[int, int] | None = None  # (FLOPs, rows) of the first step
 
-    def on_train_batch_start(self, trainer: L.Trainer, pl_module: L.LightningModule, batch: Any, batch_idx: int) -> None:
+    def on_train_batch_start(self, trainer: L.Trainer, pl_module: L.LightningModule, batch: Any,
+                             batch_idx: int) -> None:
         if self.step_flops is None and self.counter is None:
             self.counter = flop_counter()
             self.counter.__enter__()
@@ -459,13 +463,15 @@ def format_report(r: dict[str, Any]) -> str:
     if max(m["load_average_before"][0], m["load_average_after"][0]) > m["cpu_count"]:
         lines.append(f"note: load average above {m['cpu_count']} cores: the machine was shared, rates are below "
                      "what an idle machine gives (compare the fractions of the matmul rate)")
-    lines += ["", f"{'measurement':<38}{'rate /s':>11}{'MFLOP/pose':>12}{'GFLOP/s':>9}{'of fp32 mm':>11}{'public':>9}{'ratio':>7}"]
+    lines += ["", f"{'measurement':<38}{'rate /s':>11}{'MFLOP/pose':>12}{'GFLOP/s':>9}{'of fp32 mm':>11}"
+                  f"{'public':>9}{'ratio':>7}"]
     ratios = r["ratios_vs_public_code"]
 
     def line(label: str, row: dict[str, Any], rate: float, key: str) -> str:
         pub = f"{PUBLIC_CODE[key][0]:>9.1f}{ratios[key]:>6.2f}x" if key in ratios else f"{'':>16}"
         mflop = row.get("mflop_per_pose", row.get("mflop_per_sample"))
-        return f"{label:<38}{rate:>11.4g}{mflop:>12.1f}{row['gflops']:>9.1f}{row['fraction_of_fp32_matmul']:>10.1%}{pub}"
+        frac = row["fraction_of_fp32_matmul"]
+        return f"{label:<38}{rate:>11.4g}{mflop:>12.1f}{row['gflops']:>9.1f}{frac:>10.1%}{pub}"
 
     for s in r["sampling"]:
         lines.append(line(f"sampling H={s['H']} K={s['K']} B={s['batch']} flip {s['precision']}", s, s["poses_per_s"],
@@ -477,14 +483,16 @@ def format_report(r: dict[str, Any]) -> str:
     n = r["naive"]
     lines.append(f"naive refine_naive H={n['H']} K={n['K']}: {n['poses_per_s']:.1f} poses/s; batched / naive = "
                  f"{r.get('speedup_vs_naive', float('nan')):.2f}x")
-    lines += ["", f"scaling (batch {r['scaling'][0]['batch']}): {'H':>4}{'K':>4}{'poses/s':>10}{'poses*H*K/s':>13}{'peak MB':>9}"]
+    lines += ["", f"scaling (batch {r['scaling'][0]['batch']}): {'H':>4}{'K':>4}{'poses/s':>10}{'poses*H*K/s':>13}"
+                  f"{'peak MB':>9}"]
     for s in r["scaling"]:
         peak = "n/a" if s["peak_memory_mb"] is None else f"{s['peak_memory_mb']:.0f}"
         lines.append(f"{'':<20}{s['H']:>4}{s['K']:>4}{s['poses_per_s']:>10.1f}{s['poses_x_HK_per_s']:>13.0f}{peak:>9}")
     if r["bf16"]:
         b = r["bf16"]
-        lines += ["", f"bf16 sampling H={b['H']} K={b['K']}: {b['poses_per_s']:.1f} poses/s ({b['speedup']:.2f}x fp32); "
-                  f"test MPJPE fp32 {b['mpjpe_fp32']:.3f} mm, bf16 {b['mpjpe_bf16']:.3f} mm, delta {b['delta_mm']:+.3f} mm"]
+        lines += ["", f"bf16 sampling H={b['H']} K={b['K']}: {b['poses_per_s']:.1f} poses/s ({b['speedup']:.2f}x "
+                  f"fp32); test MPJPE fp32 {b['mpjpe_fp32']:.3f} mm, bf16 {b['mpjpe_bf16']:.3f} mm, "
+                  f"delta {b['delta_mm']:+.3f} mm"]
     lines += ["", f"peak memory {r['peak_memory_mb']:.0f} MB", "targets: " + ", ".join(
         f"{k} {v['achieved']:.3g} vs {v['target']:.3g} ({'met' if v['met'] else 'NOT met'})"
         for k, v in r["targets"].items()), "", "top ops of one refiner pass:"]
@@ -505,16 +513,19 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     p.add_argument("--min-time", dest="min_time", type=float, default=None,
                    help="seconds of repeats per measurement after the warm-up (default 3; 0 with --quick)")
     p.add_argument("--precision", choices=("fp32", "bf16"), default="fp32", help="sampler.precision of the grid rows")
-    p.add_argument("--chunk-rows", dest="chunk_rows", type=int, default=None, help="sampler.chunk_rows (default: config)")
+    p.add_argument("--chunk-rows", dest="chunk_rows", type=int, default=None,
+                   help="sampler.chunk_rows (default: the sampler config)")
     p.add_argument("--naive", type=hk, default=(10, 1), help="HxK of the refine_naive comparison (default 10x1)")
     p.add_argument("--bf16-hk", dest="bf16_hk", type=hk, default=(1, 10), help="HxK of the bf16 check (default 1x10)")
     p.add_argument("--no-bf16", dest="no_bf16", action="store_true", help="skip the bf16 speed and MPJPE check")
-    p.add_argument("--train-epochs", dest="train_epochs", type=int, default=1, help="epochs of the training measurement")
+    p.add_argument("--train-epochs", dest="train_epochs", type=int, default=1,
+                   help="epochs of the training measurement")
     p.add_argument("--ckpt", type=Path, default=None, help="trained refiner checkpoint (default: random weights)")
     p.add_argument("--predictor", default="dcgct", help="conf/predictor/<name>.yaml without --ckpt")
     p.add_argument("--refiner", default="sgct_prm", help="conf/refiner/<name>.yaml without --ckpt")
     p.add_argument("--conf-dir", dest="conf_dir", type=Path, default=CONF_DIR, help="the repository's conf/ folder")
-    p.add_argument("--cache-dir", dest="cache_dir", type=Path, default=None, help="synthetic data cache (default paths.cache_dir)")
+    p.add_argument("--cache-dir", dest="cache_dir", type=Path, default=None,
+                   help="synthetic data cache (default paths.cache_dir)")
     p.add_argument("--seed", type=int, default=0)
     args = p.parse_args(argv)
     checks = [(args.threads >= 1, f"--threads must be >= 1, got {args.threads}"),
