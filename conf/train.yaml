@@ -31,11 +31,11 @@ optim:
 
 stages:
   predictor:
-    max_epochs: 8
+    max_epochs: 5
     # DC-GCT is trained with the weighted MPJPE, HTNet with plain MPJPE (SPEC section 4).
     loss: ${oc.select:predictor.loss,weighted_mpjpe}
   refiner:
-    max_epochs: 8
+    max_epochs: 10
     loss: weighted_mpjpe
     # Model selection on the validation split: single hypothesis (H=1, K=1), as the paper's tables.
     val_H: 1
