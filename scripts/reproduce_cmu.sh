@@ -22,9 +22,10 @@ for kp in $PROTOCOLS; do
   cp "$run/checkpoints/predictor/predictor.ckpt" "$run/checkpoints/refiner/refiner.ckpt" checkpoints/cmu/$kp/
   cp "$run/results.json" docs/results/cmu_${kp}_h1k1.json
   cp "$run/per_action.csv" docs/results/cmu_${kp}_h1k1_per_action.csv
-  for spec in "1 $T5_LIMIT_K1" "100 $T5_LIMIT_K100"; do
+  # K=1 also at H=1 on the same subset, the single-hypothesis reference for the aggregation rows.
+  for spec in "1 $T5_LIMIT_K1 1,10,200" "100 $T5_LIMIT_K100 10,200"; do
     set -- $spec
-    $PY eval.py -m experiment=table5 ckpt_path=checkpoints/cmu/$kp/refiner.ckpt sampler.K=$1 data.limit=$2 \
+    $PY eval.py -m experiment=table5 ckpt_path=checkpoints/cmu/$kp/refiner.ckpt sampler.K=$1 data.limit=$2 sampler.H=$3 \
       hydra.sweep.dir=multirun/table5/cmu_${kp}_K$1 trainer.enable_progress_bar=false eval.figures=0
     cp multirun/table5/cmu_${kp}_K$1/summary.csv docs/results/cmu_${kp}_table5_K$1.csv
   done
