@@ -36,7 +36,7 @@ def table5(rows: list[dict[str, str]], metric: str = "mpjpe") -> str:
              ("oracle: best pose of H (P-Best)", "oracle_p_best"), ("oracle: best joint of H (J-Best)", "oracle_j_best")]
     for label, mode in names:
         lines.append(f"| {label} | " + " | ".join(_num(by[g].get(f"{mode}/{metric}")) for g in grid) + " |")
-    return "\n".join(lines) + f"\n\n{metric.upper()} in mm, action-wise mean, last sampling step; oracle rows use the ground truth.\n"
+    return "\n".join(lines) + f"\n\n{metric.upper().replace('_', '-')} in mm, action-wise mean, last sampling step; oracle rows use the ground truth.\n"
 
 
 def table4(rows: list[dict[str, str]]) -> str:
