@@ -3,4 +3,4 @@ defaults:
   - cpu
 accelerator: cpu
 devices: 2
-strategy: ddp_spawn
+strategy: ddp
