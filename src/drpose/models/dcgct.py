@@ -12,11 +12,9 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from drpose.data.skeleton import NUM_JOINTS
 from drpose.models.graph import graph_conv, stgcn_partitions
-from drpose.models.layers import (
-    DropPath, FeedForward, JointBatchNorm, JointSelfAttention, check_chunk, check_pose_2d, run_in_chunks, zero_root,
-)
+from drpose.models.layers import DropPath, FeedForward, JointBatchNorm, JointSelfAttention
+from drpose.models.lifter import JointLifter
 from drpose.models.registry import register_predictor
 
 
@@ -109,7 +107,7 @@ class DualChainBlock(nn.Module):
 
 
 @register_predictor("dcgct")
-class DCGCT(nn.Module):
+class DCGCT(JointLifter):
     """DC-GCT: Linear(2->dim) + position embedding -> dual-chain blocks -> LayerNorm -> Linear(dim->3)."""
 
     def __init__(
@@ -123,29 +121,9 @@ class DCGCT(nn.Module):
         drop_path: tuple[float, float] = (0.1, 0.3),
         inference_chunk: int = 256,
     ) -> None:
-        super().__init__()
-        if len(drop_path) != 2:
-            raise ValueError(f"DCGCT: drop_path must be (first, last) block rates, got {drop_path!r}")
-        self.inference_chunk = check_chunk(inference_chunk, "DCGCT")
         if not 0 < local_dim < dim:
             raise ValueError(f"DCGCT: local_dim must be in (0, dim={dim}), got {local_dim}")
-        self.embed = nn.Linear(2, dim)
-        self.pos_embed = nn.Parameter(torch.zeros(NUM_JOINTS, 1, dim))
-        rates = torch.linspace(drop_path[0], drop_path[1], depth).tolist()
-        self.blocks = nn.ModuleList(
-            DualChainBlock(dim, local_dim, num_heads, rate, dropout, gcn_dropout) for rate in rates
+        super().__init__(
+            "DCGCT", dim, depth, drop_path, inference_chunk,
+            lambda rate: DualChainBlock(dim, local_dim, num_heads, rate, dropout, gcn_dropout),
         )
-        self.norm = nn.LayerNorm(dim, eps=1e-6)
-        self.head = nn.Linear(dim, 3)
-
-    def forward(self, x: Tensor) -> Tensor:
-        """(B, 17, 2) normalised 2D -> (B, 17, 3) root-relative metres, joint 0 = 0."""
-        check_pose_2d(x, "DCGCT")
-        return run_in_chunks(self, self._lift, self.inference_chunk, x)
-
-    def _lift(self, x: Tensor) -> Tensor:
-        h = self.embed(x.transpose(0, 1)) + self.pos_embed  # (J, B, C)
-        for block in self.blocks:
-            h = block(h)
-        return zero_root(self.head(self.norm(h)).transpose(0, 1))  # (B, J, 3)
-
