@@ -44,3 +44,12 @@ def test_unknown_config_name_lists_the_options(tmp_path):
 
     with pytest.raises(MissingConfigException, match=r"(?s)predictor/resnet.*dcgct.*htnet.*mlp"):
         compose("train", tmp_path, ["predictor=resnet"])
+
+
+def test_training_into_a_used_run_folder_is_refused(tmp_path):
+    from drpose.train import train
+
+    overrides = [*TINY, "predictor=mlp", "refiner=none"]
+    train(compose("train", tmp_path, overrides))
+    with pytest.raises(FileExistsError, match="already holds checkpoints of an earlier run: resume it with ckpt_path="):
+        train(compose("train", tmp_path, overrides))

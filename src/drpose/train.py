@@ -51,10 +51,13 @@ def resolve_run_dir(cfg: DictConfig) -> tuple[Path, bool]:
 
 
 def fit_stage(name: str, module: L.LightningModule, dm: L.LightningDataModule, cfg: DictConfig,
-              run_dir: Path, max_epochs: int) -> dict[str, Any]:
-    """Train one stage (resuming from its last.ckpt if present); return the selected state and its info."""
+              run_dir: Path, max_epochs: int, resuming: bool) -> dict[str, Any]:
+    """Train one stage (resuming from its last.ckpt when resuming); return the selected state and its info."""
     stage_dir = run_dir / "checkpoints" / name
     last = stage_dir / "last.ckpt"
+    if last.is_file() and not resuming:
+        raise FileExistsError(f"{stage_dir} already holds checkpoints of an earlier run: resume it with "
+                              f"ckpt_path={run_dir}, or train into another folder")
     validate = dm.has_split("val")
     if not validate:
         log.warning("%s stage: the dataset has no validation split, so no model selection: the last epoch is kept", name)
@@ -105,7 +108,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         pred_state = load_checkpoint(pred_export)["state_dict"]
         log.info("stage 1 already done: %s", pred_export)
     else:
-        info = fit_stage("predictor", PredictorModule(cfgd), dm, cfg, run_dir, cfg.stages.predictor.max_epochs)
+        info = fit_stage("predictor", PredictorModule(cfgd), dm, cfg, run_dir, cfg.stages.predictor.max_epochs, resuming)
         export(pred_export, "predictor", cfgd, info)
         pred_state = info["state_dict"]
         log.info("stage 1 done: %s (%s, val MPJPE %s mm)", pred_export, info["selected"], info["best_val_mpjpe"])
@@ -115,7 +118,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     module = DRPoseModule(cfgd)
     module.predictor.load_state_dict({k.removeprefix("predictor."): v for k, v in pred_state.items()})
     if cfg.refiner.name != NO_REFINER:
-        info = fit_stage("refiner", module, dm, cfg, run_dir, cfg.stages.refiner.max_epochs)
+        info = fit_stage("refiner", module, dm, cfg, run_dir, cfg.stages.refiner.max_epochs, resuming)
         final = ck / "refiner" / "refiner.ckpt"
         export(final, "drpose", cfgd, info)
         module.load_state_dict(info["state_dict"])
