@@ -23,10 +23,15 @@ def _train(tmp_path, *extra):
     return train(cfg), cfg
 
 
+# Shallower networks keep the nine pairs quick; every architecture's full-size build is tested in test_models.
+SHALLOW = {"dcgct": ["predictor.depth=1"], "htnet": ["predictor.depth=1"], "mlp": [],
+           "sgct_prm": ["refiner.num_layers=2"], "sgct": ["refiner.num_layers=2"], "none": []}
+
+
 @pytest.mark.parametrize("refiner", REFINERS)
 @pytest.mark.parametrize("predictor", PREDICTORS)
 def test_train_every_pair(tmp_path, predictor, refiner):
-    results, cfg = _train(tmp_path, f"predictor={predictor}", f"refiner={refiner}")
+    results, cfg = _train(tmp_path, f"predictor={predictor}", f"refiner={refiner}", *SHALLOW[predictor], *SHALLOW[refiner])
     run = tmp_path / "train_run"
     saved = json.loads((run / "results.json").read_text())
     assert saved["n_samples"] == 2 * 12 * 4  # two test people x one clip x 12 frames x 4 cameras
