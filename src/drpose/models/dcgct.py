@@ -13,7 +13,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from drpose.models.graph import graph_conv, stgcn_partitions
-from drpose.models.layers import DropPath, FeedForward, JointBatchNorm, JointSelfAttention
+from drpose.models.layers import DropPath, FeedForward, JointBatchNorm, ResidualSelfAttention
 from drpose.models.lifter import JointLifter
 from drpose.models.registry import register_predictor
 
@@ -67,19 +67,6 @@ class LocalModule(nn.Module):
         return x + self.drop_path(self.norm_out(self.gcn2(self.gcn1(self.norm_in(x)))))
 
 
-class GlobalModule(nn.Module):
-    """``x + DropPath(MHSA(LN(x)))``."""
-
-    def __init__(self, dim: int, num_heads: int, drop_path: float, proj_drop: float) -> None:
-        super().__init__()
-        self.norm = nn.LayerNorm(dim)
-        self.attn = JointSelfAttention(dim, num_heads, qkv_bias=True, proj_drop=proj_drop)
-        self.drop_path = DropPath(drop_path)
-
-    def forward(self, x: Tensor) -> Tensor:
-        return x + self.drop_path(self.attn(self.norm(x)))
-
-
 class DualChainBlock(nn.Module):
     """Chain 1 (local -> global) and chain 2 (global -> local) exchanging through a fusion MLP."""
 
@@ -88,8 +75,8 @@ class DualChainBlock(nn.Module):
         super().__init__()
         self.split = (local_dim, dim - local_dim)
         self.local1 = LocalModule(local_dim, drop_path, gcn_dropout)
-        self.global1 = GlobalModule(local_dim, num_heads, drop_path, dropout)
-        self.global2 = GlobalModule(dim - local_dim, num_heads, drop_path, dropout)
+        self.global1 = ResidualSelfAttention(local_dim, num_heads, drop_path, dropout)
+        self.global2 = ResidualSelfAttention(dim - local_dim, num_heads, drop_path, dropout)
         self.local2 = LocalModule(dim - local_dim, drop_path, gcn_dropout)
         self.norm_fusion = nn.LayerNorm(dim, eps=1e-6)
         self.fusion = FeedForward(dim, dim - local_dim, drop=dropout)

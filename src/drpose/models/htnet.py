@@ -13,7 +13,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from drpose.models.graph import htnet_adjacency
-from drpose.models.layers import DropPath, FeedForward, JointSelfAttention
+from drpose.models.layers import DropPath, FeedForward, ResidualSelfAttention
 from drpose.models.lifter import JointLifter
 from drpose.models.registry import register_predictor
 
@@ -103,19 +103,6 @@ class PartLevel(nn.Module):
         return self.limb3(x) + self.limb2(x) + x
 
 
-class BodyLevel(nn.Module):
-    """GBI: ``x + DropPath(MHSA(LN(x)))``."""
-
-    def __init__(self, dim: int, num_heads: int, drop_path: float, proj_drop: float) -> None:
-        super().__init__()
-        self.norm = nn.LayerNorm(dim)
-        self.attn = JointSelfAttention(dim, num_heads, qkv_bias=True, proj_drop=proj_drop)
-        self.drop_path = DropPath(drop_path)
-
-    def forward(self, x: Tensor) -> Tensor:
-        return x + self.drop_path(self.attn(self.norm(x)))
-
-
 class HierarchicalBlock(nn.Module):
     """Three streams in sequence, each adding the previous stream's output to its own input, then an MLP."""
 
@@ -127,7 +114,7 @@ class HierarchicalBlock(nn.Module):
         d = dim // 3
         self.joint = JointLevel(d, gcn_hidden, drop_path)
         self.part = PartLevel(d, mlp_hidden, dropout, drop_path)
-        self.body = BodyLevel(d, num_heads, drop_path, dropout)
+        self.body = ResidualSelfAttention(d, num_heads, drop_path, dropout)
         self.norm_mlp = nn.LayerNorm(dim, eps=1e-6)
         self.mlp = FeedForward(dim, mlp_hidden, drop=dropout)
         self.drop_path = DropPath(drop_path)

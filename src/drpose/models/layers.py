@@ -125,3 +125,16 @@ def check_chunk(chunk: int, where: str) -> int:
     if int(chunk) < 1:
         raise ValueError(f"{where}: inference_chunk must be >= 1, got {chunk}")
     return int(chunk)
+
+
+class ResidualSelfAttention(nn.Module):
+    """``x + DropPath(MHSA(LN(x)))`` on (J, B, C): DC-GCT's global module and HTNet's body level (SPEC 4)."""
+
+    def __init__(self, dim: int, num_heads: int, drop_path: float, proj_drop: float) -> None:
+        super().__init__()
+        self.norm = nn.LayerNorm(dim)
+        self.attn = JointSelfAttention(dim, num_heads, qkv_bias=True, proj_drop=proj_drop)
+        self.drop_path = DropPath(drop_path)
+
+    def forward(self, x: Tensor) -> Tensor:
+        return x + self.drop_path(self.attn(self.norm(x)))
