@@ -90,16 +90,19 @@ class FlipEquivariant(nn.Module):
 
 
 class CallRecorder(nn.Module):
-    """Wraps a refiner and records the number of rows of every call."""
+    """Wraps a refiner and records the rows (and distinct conditions) of every call."""
 
     def __init__(self, inner: nn.Module) -> None:
         super().__init__()
         self.inner = inner
+        self.accepts_group = getattr(inner, "accepts_group", False)
         self.rows: list[int] = []
+        self.cond_rows: list[int] = []
 
-    def forward(self, y_t, y_bar, x, t):
+    def forward(self, y_t, y_bar, x, t, *group):
         self.rows.append(y_t.shape[0])
-        return self.inner(y_t, y_bar, x, t)
+        self.cond_rows.append(x.shape[0])
+        return self.inner(y_t, y_bar, x, t, *group)
 
 
 @pytest.fixture(scope="module")
@@ -352,6 +355,22 @@ def test_batched_equals_naive(diffusion, mlp, flip):
     a = refine(mlp, x, y_bar, diffusion, H=6, K=3, flip=flip, seed=2, sample_ids=ids)
     b = refine_naive(mlp, x, y_bar, diffusion, H=6, K=3, flip=flip, seed=2, sample_ids=ids)
     torch.testing.assert_close(a, b, rtol=0, atol=1e-6)
+
+
+@pytest.mark.parametrize("flip", [True, False])
+def test_batched_sgct_equals_naive(diffusion, flip):
+    """SGCT in refine() conditions once per sample and pass (group=H); the naive loop once per row."""
+    from drpose.models.registry import build_refiner
+
+    torch.manual_seed(0)
+    sgct = build_refiner("sgct_prm", inference_chunk=8).eval()
+    x, y_bar = random_2d(3, 26), random_poses(3, 27)
+    rec = CallRecorder(sgct)
+    a = refine(rec, x, y_bar, diffusion, H=5, K=2, flip=flip, seed=1, chunk_rows=12)
+    b = refine_naive(sgct, x, y_bar, diffusion, H=5, K=2, flip=flip, seed=1)
+    torch.testing.assert_close(a, b, rtol=0, atol=1e-5)
+    # chunk_rows=12 with flip: chunks of 5 rows (one sample), else 10 (two); one condition per 5 rows
+    assert rec.rows == ([10] * 6 if flip else [10, 10, 5, 5]) and rec.cond_rows == [n // 5 for n in rec.rows]
 
 
 def test_return_steps(diffusion, mlp):

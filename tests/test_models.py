@@ -378,6 +378,25 @@ def test_refiner_chunked_inference_matches_one_pass() -> None:
         torch.testing.assert_close(chunked, model(*inputs), rtol=1e-5, atol=1e-6)
 
 
+@pytest.mark.parametrize("chunk", [4, 7, 256])
+def test_grouped_condition_equals_per_row_condition(chunk: int) -> None:
+    """group=G conditions each G consecutive rows on one x, t: the same as repeating them per row."""
+    torch.manual_seed(0)
+    model = build_refiner("sgct_prm", inference_chunk=chunk).eval()
+    y_t, y_bar, _, _ = refiner_inputs(12)
+    _, _, x, t = refiner_inputs(4)
+    with torch.inference_mode():
+        grouped = model(y_t, y_bar, x, t, group=3)
+        per_row = model(y_t, y_bar, x.repeat_interleave(3, 0), t.repeat_interleave(3))
+        swapped = model(y_t, y_bar, x.repeat(3, 1, 1), t.repeat(3))  # other rows' conditions
+    torch.testing.assert_close(grouped, per_row, rtol=1e-5, atol=1e-5)
+    assert not torch.allclose(grouped, swapped, atol=1e-3)
+    with pytest.raises(ValueError, match=r"group must be an int >= 1 that divides B = 12, got 5"):
+        model(y_t, y_bar, x, t, group=5)
+    with pytest.raises(ValueError, match=r"x expected shape \(4, 17, 2\) \(B / group = 12 / 3\), got \(3, 17, 2\)"):
+        model(y_t, y_bar, x[:3], t, group=3)
+
+
 def test_refiner_rejects_bad_input() -> None:
     model = build_refiner("sgct_prm")
     y_t, y_bar, x, t = refiner_inputs(2)

@@ -28,19 +28,22 @@ PRECISIONS = ("fp32", "bf16")
 class _FlipTTADenoiser:
     """``denoise(y_t, t)`` over one chunk's rows; with flip, both passes in one refiner call (SPEC 6)."""
 
-    def __init__(self, refiner: Refiner, y_bar: torch.Tensor, x: torch.Tensor, flip: bool, bf16: bool) -> None:
+    def __init__(
+        self, refiner: Refiner, y_bar: torch.Tensor, x: torch.Tensor, group: int, flip: bool, bf16: bool
+    ) -> None:
         self.refiner = refiner
         self.y_bar = y_bar  # (n, 17, 3), or (2n, 17, 3) = [plain; flipped] with flip
-        self.x = x  # (n, 17, 2), or (2n, 17, 2)
+        self.x = x  # one 2D pose per group of rows: (n / group, 17, 2), or (2n / group, 17, 2) with flip
+        self.group = () if group == 1 else (group,)  # refiners without ``accepts_group`` get per-row x
         self.flip = flip
         self.bf16 = bf16
 
     def __call__(self, y_t: torch.Tensor, t: int) -> torch.Tensor:
         n = y_t.shape[0]
         y_in = torch.cat([y_t, flip_pose(y_t)]) if self.flip else y_t  # (2n, 17, 3) with flip
-        t_rows = torch.full((y_in.shape[0],), t, dtype=torch.int64, device=y_t.device)
+        t_rows = torch.full((self.x.shape[0],), t, dtype=torch.int64, device=y_t.device)
         with torch.autocast(device_type=y_t.device.type, dtype=torch.bfloat16, enabled=self.bf16):
-            out = self.refiner(y_in, self.y_bar, self.x, t_rows)
+            out = self.refiner(y_in, self.y_bar, self.x, t_rows, *self.group)
         out = out.float()  # the sampler state stays fp32
         if self.flip:
             out = 0.5 * (out[:n] + flip_pose(out[n:]))  # un-flip the mirrored pass and average
@@ -133,17 +136,21 @@ def refine(
         out = torch.empty(N, NUM_JOINTS, 3, device=device)
         steps_out = torch.empty(B, K, H, NUM_JOINTS, 3, device=device) if return_steps else None
         rows_per_chunk = chunk_rows // passes
+        # Refiners with ``accepts_group`` (SGCTRefiner) condition once per sample and pass, not once per
+        # hypothesis: chunks then hold whole samples (rows are independent, so the result is the same).
+        group = H if H > 1 and rows_per_chunk >= H and getattr(refiner, "accepts_group", False) else 1
+        rows_per_chunk -= rows_per_chunk % group
         n_chunks = -(-N // rows_per_chunk)
         for ci in range(n_chunks):
             r0, r1 = ci * rows_per_chunk, min(N, (ci + 1) * rows_per_chunk)
             rows = torch.arange(r0, r1, dtype=torch.int64, device=device)  # (n,)
             b, h = rows // H, rows % H
             # Conditioning rows, gathered once per chunk and reused by all K steps.
-            if flip:
-                both = torch.cat([b, b + B])  # (2n,)
-                denoise = _FlipTTADenoiser(refiner, y_bar_pair[both], x_pair[both], True, precision == "bf16")
-            else:
-                denoise = _FlipTTADenoiser(refiner, y_bar[b], x[b], False, precision == "bf16")
+            cond = torch.cat([b, b + B]) if flip else b  # (2n,) | (n,) rows of the [plain; flipped] inputs
+            x_src, y_bar_src = (x_pair, y_bar_pair) if flip else (x, y_bar)
+            denoise = _FlipTTADenoiser(
+                refiner, y_bar_src[cond], x_src[cond[::group]], group, flip, precision == "bf16"
+            )
             sid = sample_ids[b]
             y_T = row_noise(seed, sid, h, 0)  # (n, 17, 3) pure Gaussian start (step 0)
 

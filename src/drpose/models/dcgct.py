@@ -12,6 +12,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from drpose.models.dropout import Dropout
 from drpose.models.graph import graph_conv, stgcn_partitions
 from drpose.models.layers import DropPath, FeedForward, JointBatchNorm, ResidualSelfAttention
 from drpose.models.lifter import JointLifter
@@ -45,7 +46,7 @@ class GraphConvUnit(nn.Module):
         self.bn1 = JointBatchNorm(out_dim)
         self.pointwise = nn.Linear(out_dim, out_dim)
         self.bn2 = JointBatchNorm(out_dim)
-        self.drop = nn.Dropout(dropout)
+        self.drop = Dropout(dropout)
 
     def forward(self, x: Tensor) -> Tensor:
         h = self.drop(F.relu(self.bn1(self.gcn(x))))

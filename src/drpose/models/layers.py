@@ -10,6 +10,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from drpose.data.skeleton import NUM_JOINTS
+from drpose.models.dropout import Dropout
 
 
 class DropPath(nn.Module):
@@ -38,7 +39,7 @@ class FeedForward(nn.Sequential):
         self, dim: int, hidden: int, out: int | None = None, act: type[nn.Module] = nn.GELU, drop: float = 0.0
     ) -> None:
         super().__init__(
-            nn.Linear(dim, hidden), act(), nn.Dropout(drop), nn.Linear(hidden, out or dim), nn.Dropout(drop)
+            nn.Linear(dim, hidden), act(), Dropout(drop), nn.Linear(hidden, out or dim), Dropout(drop)
         )
 
 
@@ -62,7 +63,7 @@ class JointSelfAttention(nn.Module):
         self.attn_drop = attn_drop
         self.qkv = nn.Linear(dim, 3 * dim, bias=qkv_bias)
         self.proj = nn.Linear(dim, dim)
-        self.proj_drop = nn.Dropout(proj_drop)
+        self.proj_drop = Dropout(proj_drop)
 
     def forward(self, x: Tensor) -> Tensor:
         j, b, c = x.shape
@@ -106,18 +107,26 @@ def zero_root(pose: Tensor) -> Tensor:
 ACCELERATOR_CHUNK = 32768
 
 
-def run_in_chunks(module: nn.Module, fn: Callable[..., Tensor], chunk: int, *rows: Tensor) -> Tensor:
-    """``fn(*rows)``, in slices of rows when ``module`` is in eval mode without gradients.
+def run_in_chunks(
+    module: nn.Module, fn: Callable[..., Tensor], chunk: int, *rows: Tensor,
+    grouped: tuple[Tensor, ...] = (), group: int = 1,
+) -> Tensor:
+    """``fn(*rows, *grouped)``, in slices of rows when ``module`` is in eval mode without gradients.
 
-    Rows are independent then, so the result is the same. On CPU, slices of ``chunk`` rows stay in cache
+    Rows are independent then, so the result is the same. ``grouped`` tensors hold one entry per
+    ``group`` consecutive rows; slices keep whole groups. On CPU, slices of ``chunk`` rows stay in cache
     and run ~1.5x faster than one big batch; elsewhere slices are at least ``ACCELERATOR_CHUNK`` rows.
     Either way memory stays bounded (a 120k-row refiner pass on CPU peaks at a few hundred MB).
     """
     n = rows[0].shape[0]
     step = chunk if rows[0].device.type == "cpu" else max(chunk, ACCELERATOR_CHUNK)
+    step = max(1, step // group) * group
     if module.training or torch.is_grad_enabled() or n <= step:
-        return fn(*rows)
-    return torch.cat([fn(*(r[i:i + step] for r in rows)) for i in range(0, n, step)])
+        return fn(*rows, *grouped)
+    return torch.cat([
+        fn(*(r[i:i + step] for r in rows), *(g[i // group:(i + step) // group] for g in grouped))
+        for i in range(0, n, step)
+    ])
 
 
 def check_chunk(chunk: int, where: str) -> int:

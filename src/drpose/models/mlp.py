@@ -9,13 +9,14 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from drpose.data.skeleton import NUM_JOINTS
+from drpose.models.dropout import Dropout
 from drpose.models.layers import check_chunk, check_pose_2d, run_in_chunks
 from drpose.models.registry import register_predictor
 
 
 def _dense(in_dim: int, out_dim: int, dropout: float) -> nn.Sequential:
     """``Linear -> BatchNorm -> ReLU -> Dropout``."""
-    return nn.Sequential(nn.Linear(in_dim, out_dim), nn.BatchNorm1d(out_dim), nn.ReLU(), nn.Dropout(dropout))
+    return nn.Sequential(nn.Linear(in_dim, out_dim), nn.BatchNorm1d(out_dim), nn.ReLU(), Dropout(dropout))
 
 
 class ResidualStage(nn.Module):

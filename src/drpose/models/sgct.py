@@ -12,6 +12,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from drpose.data.skeleton import NUM_JOINTS
+from drpose.models.dropout import Dropout
 from drpose.models.graph import bone_adjacency, chebyshev_basis, graph_conv, mix_joints, sym_normalize
 from drpose.models.layers import (
     JointSelfAttention, check_chunk, gated_residual, modulate, run_in_chunks, sinusoidal_embedding,
@@ -77,13 +78,24 @@ class ConditionedAttentionBlock(nn.Module):
         self.ff = GraphFeedForward(dim, 2 * dim)
         # Both sublayers' Linear(SiLU(c)) -> (shift, scale, gate) as one GEMM.
         self.modulation = nn.Linear(dim, 6 * dim)
-        self.drop = nn.Dropout(dropout)
+        self.drop = Dropout(dropout)
 
-    def forward(self, x: Tensor, silu_c: Tensor) -> Tensor:  # (J, B, C), (J, B, C)
-        shift1, scale1, gate1, shift2, scale2, gate2 = self.modulation(silu_c).chunk(6, dim=-1)
+    def forward(self, x: Tensor, silu_c: Tensor) -> Tensor:
+        """x (J, B, C); silu_c (J, U, C): one condition per group of B / U consecutive rows."""
+        j, b, c = x.shape
+        u = silu_c.shape[1]
+        # One modulation GEMM per condition, broadcast over its group (no per-row copy).
+        modulation = self.modulation(silu_c).unsqueeze(2)  # (J, U, 1, 6C)
+        shift1, scale1, gate1, shift2, scale2, gate2 = modulation.chunk(6, dim=-1)
+
+        def grouped(z: Tensor) -> Tensor:
+            return z.view(j, u, b // u, c)  # (J, U, G, C)
+
         # SPEC 5: x = x + gate * Dropout(sublayer(LN(x) * (1 + scale) + shift)), once per sublayer.
-        x = gated_residual(x, gate1, self.drop(self.attn(modulate(self.norm_attn(x), shift1, scale1))))
-        return gated_residual(x, gate2, self.drop(self.ff(modulate(self.norm_ff(x), shift2, scale2))))
+        a = self.attn(modulate(grouped(self.norm_attn(x)), shift1, scale1).view(j, b, c))
+        x = gated_residual(grouped(x), gate1, grouped(self.drop(a))).view(j, b, c)
+        f = self.ff(modulate(grouped(self.norm_ff(x)), shift2, scale2).view(j, b, c))
+        return gated_residual(grouped(x), gate2, grouped(self.drop(f))).view(j, b, c)
 
 
 class ResidualChebBlock(nn.Module):
@@ -93,7 +105,7 @@ class ResidualChebBlock(nn.Module):
         super().__init__()
         self.cheb1 = ChebConv(dim, dim, order)
         self.cheb2 = ChebConv(dim, dim, order)
-        self.drop = nn.Dropout(dropout)
+        self.drop = Dropout(dropout)
 
     def forward(self, x: Tensor) -> Tensor:
         h = self.drop(F.relu(self.cheb1(x)))
@@ -106,7 +118,11 @@ class SGCTRefiner(nn.Module):
 
     ``prm_gate="xy"`` gates x and y as published (z is the SGCT's); ``"xyz"`` gates all three.
     In eval mode without gradients, batches run in slices of ``inference_chunk`` rows (same result).
+    ``forward(..., group=G)`` takes one 2D pose and timestep per G consecutive rows (the H hypotheses of
+    a sample): the conditioning, a quarter of the FLOPs, is computed once per group.
     """
+
+    accepts_group = True  # drpose.diffusion.refine passes group=H
 
     def __init__(
         self,
@@ -139,16 +155,16 @@ class SGCTRefiner(nn.Module):
         if prm:
             gated = 2 if prm_gate == "xy" else 3
             self.prm = nn.Sequential(
-                nn.Linear(NUM_JOINTS * 6, prm_hidden), nn.GELU(), nn.Dropout(prm_dropout),
+                nn.Linear(NUM_JOINTS * 6, prm_hidden), nn.GELU(), Dropout(prm_dropout),
                 nn.Linear(prm_hidden, NUM_JOINTS * gated), nn.Sigmoid(),
             )
 
     def intermediate(self, y_t: Tensor, y_bar: Tensor, x: Tensor, t: Tensor) -> Tensor:
-        """The SGCT output ``y_mid`` (B, 17, 3), before the PRM gate."""
+        """The SGCT output ``y_mid`` (B, 17, 3), before the PRM gate; x (U, 17, 2), t (U,), U divides B."""
         h = self.input_conv(torch.cat([y_bar, y_t], dim=-1).transpose(0, 1))  # (J, B, C); SPEC 5 input
-        time = self.time_mlp(sinusoidal_embedding(t, self.dim))  # (B, C)
+        time = self.time_mlp(sinusoidal_embedding(t, self.dim))  # (U, C)
         # SPEC 5: c = MLP_t(sinusoidal(t)) + ChebConv(x); only SiLU(c) is used by the modulations.
-        silu_c = F.silu(self.cond_conv(x.transpose(0, 1)).add_(time))  # (J, B, C)
+        silu_c = F.silu(self.cond_conv(x.transpose(0, 1)).add_(time))  # (J, U, C)
         for attn, cheb in zip(self.attn_blocks, self.cheb_blocks):
             h = cheb(attn(h, silu_c))
         return self.output_conv(h).transpose(0, 1)  # (B, J, 3), y_mid
@@ -164,11 +180,12 @@ class SGCTRefiner(nn.Module):
             return torch.lerp(y_bar, y_mid, s)
         return torch.cat([torch.lerp(y_bar[..., :2], y_mid[..., :2], s), y_mid[..., 2:]], dim=-1)
 
-    def forward(self, y_t: Tensor, y_bar: Tensor, x: Tensor, t: Tensor) -> Tensor:
-        """``y0_hat`` (B, 17, 3) from noisy ``y_t`` (B, 17, 3), initial ``y_bar`` (B, 17, 3), 2D ``x`` (B, 17, 2)
-        and timesteps ``t`` (B,). The root joint is not zeroed (the caller handles root-relativity)."""
-        _check_inputs(y_t, y_bar, x, t)
-        return run_in_chunks(self, self._refine, self.inference_chunk, y_t, y_bar, x, t)
+    def forward(self, y_t: Tensor, y_bar: Tensor, x: Tensor, t: Tensor, group: int = 1) -> Tensor:
+        """``y0_hat`` (B, 17, 3) from noisy ``y_t`` (B, 17, 3), initial ``y_bar`` (B, 17, 3), 2D ``x`` and
+        timesteps ``t``: (B, 17, 2) and (B,), or with ``group`` G, (B/G, 17, 2) and (B/G,) shared by each G
+        consecutive rows. The root joint is not zeroed (the caller handles root-relativity)."""
+        _check_inputs(y_t, y_bar, x, t, group)
+        return run_in_chunks(self, self._refine, self.inference_chunk, y_t, y_bar, grouped=(x, t), group=group)
 
     def _refine(self, y_t: Tensor, y_bar: Tensor, x: Tensor, t: Tensor) -> Tensor:
         y_mid = self.intermediate(y_t, y_bar, x, t)
@@ -183,11 +200,16 @@ class SGCTOnlyRefiner(SGCTRefiner):
         super().__init__(prm=prm, **kwargs)
 
 
-def _check_inputs(y_t: Tensor, y_bar: Tensor, x: Tensor, t: Tensor) -> None:
+def _check_inputs(y_t: Tensor, y_bar: Tensor, x: Tensor, t: Tensor, group: int) -> None:
     where = "SGCTRefiner.forward"
     if y_t.dim() != 3 or tuple(y_t.shape[1:]) != (NUM_JOINTS, 3):
         raise ValueError(f"{where}: y_t expected shape (B, {NUM_JOINTS}, 3), got {tuple(y_t.shape)}")
     b = y_t.shape[0]
-    for name, value, shape in (("y_bar", y_bar, (b, NUM_JOINTS, 3)), ("x", x, (b, NUM_JOINTS, 2)), ("t", t, (b,))):
+    if not isinstance(group, int) or group < 1 or b % group:
+        raise ValueError(f"{where}: group must be an int >= 1 that divides B = {b}, got {group!r}")
+    u, of = b // group, f"B = {b} from y_t" if group == 1 else f"B / group = {b} / {group}"
+    if tuple(y_bar.shape) != (b, NUM_JOINTS, 3):
+        raise ValueError(f"{where}: y_bar expected shape {(b, NUM_JOINTS, 3)} (B = {b} from y_t), got {tuple(y_bar.shape)}")
+    for name, value, shape in (("x", x, (u, NUM_JOINTS, 2)), ("t", t, (u,))):
         if tuple(value.shape) != shape:
-            raise ValueError(f"{where}: {name} expected shape {shape} (B = {b} from y_t), got {tuple(value.shape)}")
+            raise ValueError(f"{where}: {name} expected shape {shape} ({of}), got {tuple(value.shape)}")
