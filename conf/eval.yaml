@@ -15,5 +15,7 @@ seed: 1
 ckpt_path: ???
 
 eval:
+  # test, or val: the validation clips of the training subjects (for choices such as K, never the test set)
+  split: test
   per_step: false
   figures: 4

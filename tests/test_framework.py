@@ -76,6 +76,31 @@ def test_eval_data_override_and_bad_key(tmp_path):
         evaluate(compose("eval", tmp_path / "e2", [*base, "data.noise=none"]))
 
 
+def test_eval_on_the_validation_split(tmp_path):
+    """eval.split=val evaluates the validation people; MPJPE checked by hand on the predictor's output."""
+    from drpose.eval import evaluate
+    from drpose.runner import load_drpose
+
+    train_results, cfg = _train(tmp_path / "t", "refiner=none")
+    base = [f"ckpt_path={train_results['checkpoint']}", "logger=none", "trainer.enable_progress_bar=false",
+            "eval.figures=0"]
+    res = evaluate(compose("eval", tmp_path / "e", [*base, "eval.split=val"]))
+    val_subjects = list(cfg.data.val_subjects)
+    assert res["split"] == "val" and res["n_samples"] == len(val_subjects) * 12 * 4
+    module, _ = load_drpose(train_results["checkpoint"])
+    from hydra.utils import instantiate
+
+    ds = instantiate(cfg.data).dataset("val")
+    x, y = ds.tensors["pose_2d"], ds.tensors["pose_3d"]
+    with torch.inference_mode():
+        pred = module.eval().initial(x)
+    by_hand = float(((pred - pred[:, :1]) - (y - y[:, :1])).norm(dim=-1).mean()) * 1000.0
+    assert res["initial/mpjpe_framewise"] == pytest.approx(by_hand, rel=1e-5)
+    assert res["initial/mpjpe_framewise"] != pytest.approx(train_results["initial/mpjpe_framewise"], rel=1e-3)
+    with pytest.raises(ValueError, match="eval.split=train: expected test, or val"):
+        evaluate(compose("eval", tmp_path / "e2", [*base, "eval.split=train"]))
+
+
 def test_checkpoint_of_another_architecture_names_the_keys(tmp_path):
     from drpose.checkpoint import load_checkpoint, save_checkpoint
     from drpose.runner import load_drpose

@@ -8,7 +8,7 @@ import csv
 import json
 from pathlib import Path
 
-from drpose.tables import table5
+from drpose.tables import table4, table5
 
 MODES = (("initial", "initial predictor (DC-GCT)"), ("j_agg", "DRPose, refined"))
 
@@ -36,6 +36,30 @@ def per_category(path: Path) -> str:
     return "\n".join(lines) + "\n"
 
 
+# Table 4 cells: (predictor, refiner) -> the results file ``cmu_<protocol>_<name>.json`` of its run.
+TABLE4_RUNS = {("dcgct", "sgct_prm"): "h1k1", ("dcgct", "sgct"): "table4_dcgct_sgct",
+               ("htnet", "sgct_prm"): "table4_htnet_sgct_prm", ("htnet", "sgct"): "table4_htnet_sgct"}
+
+
+def ablation_rows(folder: Path, kp: str) -> list[dict]:
+    """Table 4 rows; refiner=none is the frozen predictor of that predictor's runs (the same in each)."""
+    rows = []
+    for pred in ("dcgct", "htnet"):
+        found = {ref: json.loads(path.read_text()) for ref in ("sgct", "sgct_prm")
+                 if (path := folder / f"cmu_{kp}_{TABLE4_RUNS[(pred, ref)]}.json").is_file()}
+        if not found:
+            continue
+        initial = {run["initial/mpjpe"] for run in found.values()}
+        if max(initial) - min(initial) > 1e-6:
+            raise ValueError(f"{folder}: the {pred} runs of protocol {kp} have different initial predictors "
+                             f"(initial MPJPE {sorted(initial)}); Table 4 needs one frozen predictor per row group")
+        first = next(iter(found.values()))
+        rows.append({"predictor": pred, "refiner": "none", "initial/mpjpe": first["initial/mpjpe"],
+                     "initial/p_mpjpe": first["initial/p_mpjpe"]})
+        rows += [{"predictor": pred, "refiner": ref, **run} for ref, run in found.items()]
+    return rows
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m drpose.results", description=__doc__)
     parser.add_argument("folder")
@@ -48,6 +72,9 @@ def main(argv: list[str] | None = None) -> int:
         label = {"detector": "Detected 2D (headline)", "gt": "Ground-truth 2D"}[kp]
         out += [f"## {label}", "", single_hypothesis(json.loads(single.read_text()), label),
                 per_category(folder / f"cmu_{kp}_h1k1_per_action.csv")]
+        ablation = ablation_rows(folder, kp)
+        if len(ablation) > 2:  # more than DC-GCT with SGCT-PRM alone
+            out += [f"Table 4 ablation ({label}), H=1, K=1, full test set:", "", table4(ablation)]
         for k in (1, 100):
             grid = folder / f"cmu_{kp}_table5_K{k}.csv"
             if grid.is_file():

@@ -109,7 +109,12 @@ def load_drpose(path: str | Path, cfg_overrides: dict[str, Any] | None = None) -
 
 def run_test(module: DRPoseModule, datamodule: L.LightningDataModule, cfg: DictConfig, run_dir: Path,
              extra: dict[str, Any]) -> dict[str, Any]:
-    """Evaluate the test split as eval.py does and write results.json, per_action.csv and figures."""
+    """Evaluate the test split (or ``eval.split``) as eval.py does; write results.json, per_action.csv, figures."""
+    split = str(cfg.eval.get("split", "test"))
+    if split not in ("test", "val") or not datamodule.has_split(split):
+        raise ValueError(f"eval.split={split}: expected test, or val for a dataset with a validation split "
+                         f"({type(datamodule).__name__} has val: {datamodule.has_split('val')})")
+    datamodule.eval_split = split
     module.test_sampler = OmegaConf.to_container(cfg.sampler, resolve=True)
     module.per_step = bool(cfg.eval.get("per_step", False))
     module.cfg = {**module.cfg, "eval": OmegaConf.to_container(cfg.eval, resolve=True)}
@@ -117,9 +122,10 @@ def run_test(module: DRPoseModule, datamodule: L.LightningDataModule, cfg: DictC
     trainer = build_trainer(cfg, run_dir, callbacks=[], max_epochs=1, loggers=loggers)
     trainer.test(module, datamodule=datamodule, verbose=False)
     flat, table = module.evaluator.compute()
-    arrays = datamodule.dataset("test").arrays
+    arrays = datamodule.evaluation_dataset().arrays
     results: dict[str, Any] = {
         **flat,
+        "split": split,
         "H": int(cfg.sampler.H) if module.refiner is not None else None,
         "K": int(cfg.sampler.K) if module.refiner is not None else None,
         "n_samples": len(arrays),

@@ -47,6 +47,8 @@ class PoseDataModule(L.LightningDataModule):
         self.test_stride = test_stride
         self.limit = limit
         self.seed = seed
+        # The split that test_dataloader() serves: "test", or "val" for eval.py eval.split=val.
+        self.eval_split = "test"
         self.datasets: dict[str, PoseDataset] = {}
 
     @abstractmethod
@@ -71,7 +73,7 @@ class PoseDataModule(L.LightningDataModule):
         return arrays
 
     def setup(self, stage: str | None = None) -> None:
-        wanted = {"fit": ("train", "val"), "validate": ("val",), "test": ("test",), "predict": ("test",)}
+        wanted = {"fit": ("train", "val"), "validate": ("val",), "test": (self.eval_split,), "predict": ("test",)}
         for split in wanted.get(stage, SPLITS) if stage else SPLITS:
             if split not in self.datasets and self.has_split(split):
                 flip = split == "train" and self.flip_train
@@ -99,4 +101,8 @@ class PoseDataModule(L.LightningDataModule):
         return self._loader("val", False, self.eval_batch_size)
 
     def test_dataloader(self) -> DataLoader:
-        return self._loader("test", False, self.eval_batch_size)
+        return self._loader(self.eval_split, False, self.eval_batch_size)
+
+    def evaluation_dataset(self) -> PoseDataset:
+        """The dataset test_dataloader() serves (the ``eval_split``)."""
+        return self.dataset(self.eval_split)

@@ -120,7 +120,7 @@ class DRPoseModule(L.LightningModule):
 
     # ---- evaluation -------------------------------------------------------------------------------
     def on_test_start(self) -> None:
-        ds = self.trainer.datamodule.dataset("test")
+        ds = self.trainer.datamodule.evaluation_dataset()
         arrays = ds.arrays
         k = int(self.test_sampler["K"]) if self.per_step and self.refiner is not None else 0
         modes = () if self.refiner is None else None
@@ -138,7 +138,7 @@ class DRPoseModule(L.LightningModule):
             hyps, steps = self.hypotheses(batch, initial, return_steps=self.per_step)
         if self.trainer.world_size > 1:  # drop the rows DistributedSampler repeated as padding
             keep = distributed_padding_mask(
-                self.trainer.datamodule.dataset("test").n, self.trainer.world_size, self.trainer.global_rank,
+                self.trainer.datamodule.evaluation_dataset().n, self.trainer.world_size, self.trainer.global_rank,
                 batch_idx * self.trainer.datamodule.eval_batch_size, len(initial), device=initial.device,
             )
             batch = {k: v[keep] for k, v in batch.items()}
