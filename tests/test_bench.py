@@ -45,6 +45,29 @@ def test_count_flops_matches_hand_counts() -> None:
     assert bench.count_flops(lambda: F.scaled_dot_product_attention(q, q, q)) == 2 * (2 * 3 * 4 * 17 * 17 * 24)
 
 
+def test_refiner_flops_match_a_hand_count() -> None:
+    """SGCT + PRM (5 layers, C = 96, 4 heads, 17 joints) per row, every GEMM by hand (incl. in-place addmm_)."""
+    from drpose.models.registry import build_refiner
+
+    J, C, L = 17, 96, 5
+    mm = lambda m, k, n: 2 * m * k * n  # noqa: E731
+    cheb_mix = lambda c: mm(2 * J, J, c)  # T1, T2 applied to the joints  # noqa: E731
+    cheb = lambda cin, cout: cheb_mix(cin) + 3 * mm(J, cin, cout)  # noqa: E731
+    layer = (mm(J, C, 6 * C)  # modulation
+             + mm(J, C, 3 * C) + 2 * (2 * 4 * J * J * (C // 4)) + mm(J, C, C)  # qkv, attention, proj
+             + 2 * mm(J, J, C) + mm(J, C, 2 * C) + mm(J, 2 * C, C)  # graph feed-forward
+             + 2 * cheb(C, C))  # residual Chebyshev block
+    out_conv = mm(J, C, 3 * 3) + mm(J, 3 * J, 3)  # project to 3 terms x 3, then mix the joints
+    prm = mm(1, 6 * J, 1024) + mm(1, 1024, 2 * J)
+    per_row = cheb(6, C) + cheb(2, C) + mm(1, C, 2 * C) + mm(1, 2 * C, C) + L * layer + out_conv + prm
+    model = build_refiner("sgct_prm").eval()
+    n = 3
+    args = (torch.randn(n, J, 3), torch.randn(n, J, 3), torch.randn(n, J, 2), torch.randint(0, 1000, (n,)))
+    with torch.inference_mode():
+        assert bench.count_flops(lambda: model(*args)) == n * per_row
+    assert 33e6 < per_row < 35e6  # SPEC 10: ~35 MFLOP per refiner pass
+
+
 def test_median_rate_is_bounded_by_the_work_time() -> None:
     # Each call sleeps >= 10 ms, so no repeat can exceed 100 items per 10 ms (whatever the machine load).
     import time
@@ -100,17 +123,27 @@ def test_quick_run_identities(quick_result: dict) -> None:
     for s in r["sampling"] + r["scaling"]:
         assert s["fraction_of_fp32_matmul"] == pytest.approx(s["gflops"] / fp32)
         assert s["gflops"] == pytest.approx(s["poses_per_s"] * s["mflop_per_pose"] / 1e3)
-    # SPEC 6 cost: per pose, 2 predictor passes + 2 H K refiner passes (flip TTA in every step). Differences
-    # between rows cancel the predictor: exactly 2 (H K - 1) refiner passes more than H = K = 1.
+    # SPEC 6 cost: per pose, 2 predictor passes + 2 H K refiner passes (flip TTA in every step), less the
+    # conditioning shared by the H hypotheses of a pass. By hand (conf/refiner/sgct_prm.yaml: 5 layers,
+    # C = 96, 17 joints): per row, the modulation GEMMs 5 * 17 * 96 * 6C * 2, the time MLP (C*2C + 2C*C) * 2,
+    # the 2D ChebConv (2 -> C, 3 terms) 17 * 2 * C * 2 * 3 + its joint mixing 2 * 17 * 17 * 2 * 2.
+    C = 96
+    cond = 5 * 17 * C * 6 * C * 2 + (C * 2 * C + 2 * C * C) * 2 + 17 * 2 * C * 2 * 3 + 2 * 17 * 17 * 2 * 2
     ref = r["refiner"]["mflop_per_pose"]
     base = r["sampling"][0]
+    # Per-call constants (the predictor's graph normalisation, ~0.2 MFLOP) vanish in the 1024-row pass counts.
+    offset = base["dense_mflop_per_pose"] - base["mflop_per_pose"]
+    assert abs(offset) < 0.5
     for s in r["sampling"] + r["scaling"]:
-        assert s["mflop_per_pose"] - base["mflop_per_pose"] == pytest.approx(2 * (s["H"] * s["K"] - 1) * ref, rel=1e-6)
+        dense = 2 * r["predictor"]["mflop_per_pose"] + 2 * s["H"] * s["K"] * ref
+        assert s["dense_mflop_per_pose"] == pytest.approx(dense)
+        shared = 2 * s["K"] * (s["H"] - 1) * cond / 1e6  # computed once per pass instead of H times
+        assert s["dense_mflop_per_pose"] - s["mflop_per_pose"] - offset == pytest.approx(shared, rel=1e-6, abs=1e-3)
     assert base["mflop_per_pose"] == pytest.approx(2 * r["predictor"]["mflop_per_pose"] + 2 * ref, rel=0.01)
-    # The naive path does the same arithmetic as the batched one.
+    # The naive path conditions every hypothesis: the dense arithmetic.
     naive_row = next(s for s in r["sampling"] if (s["H"], s["K"]) == (10, 1))
-    assert r["naive"]["mflop_per_pose"] == pytest.approx(naive_row["mflop_per_pose"], rel=1e-6)
-    assert r["speedup_vs_naive"] == pytest.approx(naive_row["poses_per_s"] / r["naive"]["poses_per_s"])
+    assert r["naive"]["mflop_per_pose"] == pytest.approx(naive_row["dense_mflop_per_pose"], rel=1e-3)
+    assert r["speedup_vs_naive"] == pytest.approx(r["naive"]["batched_poses_per_s"] / r["naive"]["poses_per_s"])
     for s in r["scaling"]:
         assert s["poses_x_HK_per_s"] == pytest.approx(s["poses_per_s"] * s["H"] * s["K"])
     assert [(s["H"] * s["K"]) / (r["scaling"][0]["H"] * r["scaling"][0]["K"]) for s in r["scaling"]] == [1, 4, 4]
@@ -121,10 +154,11 @@ def test_comparisons_on_hand_made_numbers() -> None:
         "machine": {"fp32_matmul_gflops": 100.0, "bf16_matmul_gflops": None},
         "sampling": [{"H": 10, "K": 10, "batch": 512, "precision": "fp32", "poses_per_s": 9.6, "gflops": 50.0}],
         "scaling": [],
-        "refiner": {"batch": 1024, "poses_per_s": 2200.0, "gflops": 40.0},
-        "predictor": {"batch": 256, "poses_per_s": 900.0, "gflops": 60.0},  # not the public code's batch 1024
+        "refiner": {"batch": 1024, "poses_per_s": 2200.0, "gflops": 40.0, "mflop_per_pose": 20.0},
+        # not the public code's batch 1024
+        "predictor": {"batch": 256, "poses_per_s": 900.0, "gflops": 60.0, "mflop_per_pose": 50.0},
         "training": {"batch": 512, "samples_per_s": 800.0, "gflops": 30.0},
-        "naive": {"H": 10, "K": 10, "poses_per_s": 4.8},
+        "naive": {"H": 10, "K": 10, "poses_per_s": 4.8, "batched_poses_per_s": 9.6},
         "bf16": None,
     }
     bench.add_comparisons(result)
@@ -137,6 +171,9 @@ def test_comparisons_on_hand_made_numbers() -> None:
     targets = result["targets"]
     assert targets["sampling_H10_K10"]["target"] == pytest.approx(14.4) and not targets["sampling_H10_K10"]["met"]
     assert targets["refiner_fraction_of_fp32_matmul"]["met"] and targets["training"]["met"]
+    # dense: 9.6 poses/s x (2 x 50 + 2 x 10 x 10 x 20 MFLOP) = 39.36 GFLOP/s of 100
+    dense = targets["sampling_H10_K10_dense_fraction_of_fp32_matmul"]
+    assert dense["achieved"] == pytest.approx(0.3936) and dense["met"]
 
 
 def test_report_names_every_measurement(quick_result: dict) -> None:

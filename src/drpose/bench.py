@@ -30,7 +30,7 @@ from hydra.utils import instantiate
 from lightning.fabric.utilities.warnings import PossibleUserWarning
 from omegaconf import DictConfig, OmegaConf
 from torch.profiler import ProfilerActivity, profile
-from torch.utils.flop_counter import FlopCounterMode, sdpa_backward_flop_count, sdpa_flop_count
+from torch.utils.flop_counter import FlopCounterMode, addmm_flop, sdpa_backward_flop_count, sdpa_flop_count
 
 import drpose.config  # noqa: F401  (registers the resolvers the configs use)
 from drpose.checkpoint import atomic_write_json
@@ -51,8 +51,9 @@ PUBLIC_CODE = {
 }
 # The issue's targets: sampling H=10, K=10 at >= 3x the public code, the refiner at >= 35% of the fp32
 # matmul rate, refiner training at >= 750 samples/s.
+# "Refiner at 35%" is checked twice: one plain refiner pass, and the H=10, K=10 sampler in dense FLOPs.
 TARGETS = {"sampling_H10_K10": 3 * PUBLIC_CODE["sampling_H10_K10"][0], "refiner_fraction_of_fp32_matmul": 0.35,
-           "training": 750.0}
+           "sampling_H10_K10_dense_fraction_of_fp32_matmul": 0.35, "training": 750.0}
 
 
 @dataclass(frozen=True)
@@ -107,6 +108,23 @@ def median_rate(fn: Callable[[], Any], items: int, device: torch.device, min_tim
     return statistics.median(rates)
 
 
+def paired_rates(fns: Sequence[Callable[[], Any]], items: int, device: torch.device, min_time: float) -> list[float]:
+    """Items per second of each of ``fns``, called in alternation (one warm-up each, then rounds of one call
+    of each until ``min_time`` has passed, at least 3 rounds): load drifts hit all alike. Medians."""
+    for fn in fns:
+        fn()
+    synchronize(device)
+    rates: list[list[float]] = [[] for _ in fns]
+    start = time.perf_counter()
+    while len(rates[0]) < 3 or time.perf_counter() - start < min_time:
+        for fn, out in zip(fns, rates):
+            t0 = time.perf_counter()
+            fn()
+            synchronize(device)
+            out.append(items / (time.perf_counter() - t0))
+    return [statistics.median(r) for r in rates]
+
+
 def _cpu_attention_flops(query, key, value, *args: Any, out_shape: Any = None, **kwargs: Any) -> int:
     return sdpa_flop_count(query, key, value)
 
@@ -115,15 +133,21 @@ def _cpu_attention_backward_flops(grad_out, query, key, value, *args: Any, out_s
     return sdpa_backward_flop_count(grad_out, query, key, value)
 
 
-# FlopCounterMode's registry (torch 2.13) lacks the CPU flash-attention kernels: count them as SDPA is counted.
-CPU_ATTENTION_FLOPS = {
+def _addmm_inplace_flops(self, a, b, *args: Any, out_shape: Any = None, **kwargs: Any) -> int:
+    return addmm_flop(self, a, b)
+
+
+# FlopCounterMode's registry (torch 2.13) lacks the CPU flash-attention kernels (counted as SDPA is) and the
+# in-place addmm_ of the refiner's Chebyshev convolutions (counted as addmm).
+MISSING_FLOP_FORMULAS = {
     torch.ops.aten._scaled_dot_product_flash_attention_for_cpu: _cpu_attention_flops,
     torch.ops.aten._scaled_dot_product_flash_attention_for_cpu_backward: _cpu_attention_backward_flops,
+    torch.ops.aten.addmm_: _addmm_inplace_flops,
 }
 
 
 def flop_counter() -> FlopCounterMode:
-    return FlopCounterMode(display=False, custom_mapping=CPU_ATTENTION_FLOPS)
+    return FlopCounterMode(display=False, custom_mapping=MISSING_FLOP_FORMULAS)
 
 
 def count_flops(fn: Callable[[], Any]) -> int:
@@ -380,12 +404,18 @@ def add_comparisons(result: dict[str, Any]) -> None:
     rate = lambda row: row.get("poses_per_s", row.get("samples_per_s"))  # noqa: E731
     result["ratios_vs_public_code"] = {k: rate(ours[k]) / v for k, (v, batch) in PUBLIC_CODE.items()
                                        if k in ours and ours[k]["batch"] == batch}
+    # Dense FLOPs: what the sampling rows would cost with the conditioning computed for every hypothesis
+    # (2 predictor passes + 2 H K refiner passes per pose, SPEC 6), the work the public code does per pose.
+    per_pass = {"predictor": result["predictor"]["mflop_per_pose"], "refiner": result["refiner"]["mflop_per_pose"]}
+    for row in result["sampling"] + result["scaling"]:
+        row["dense_mflop_per_pose"] = 2 * per_pass["predictor"] + 2 * row["H"] * row["K"] * per_pass["refiner"]
+        row["dense_fraction_of_fp32_matmul"] = row["poses_per_s"] * row["dense_mflop_per_pose"] / 1e3 / fp32
     naive = result["naive"]
-    batched = [r for r in result["sampling"] if (r["H"], r["K"], r["precision"]) == (naive["H"], naive["K"], "fp32")]
-    if batched:
-        result["speedup_vs_naive"] = batched[0]["poses_per_s"] / naive["poses_per_s"]
+    result["speedup_vs_naive"] = naive["batched_poses_per_s"] / naive["poses_per_s"]
     achieved = {"sampling_H10_K10": rate(ours["sampling_H10_K10"]), "training": rate(ours["training"]),
-                "refiner_fraction_of_fp32_matmul": result["refiner"]["fraction_of_fp32_matmul"]}
+                "refiner_fraction_of_fp32_matmul": result["refiner"]["fraction_of_fp32_matmul"],
+                "sampling_H10_K10_dense_fraction_of_fp32_matmul":
+                    ours["sampling_H10_K10"]["dense_fraction_of_fp32_matmul"]}
     result["targets"] = {k: {"target": v, "achieved": achieved[k], "met": achieved[k] >= v} for k, v in TARGETS.items()}
 
 
@@ -421,8 +451,13 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     result["sampling"] = [bench_sampling(module, x, H, K, precision=args.precision, **sample)
                           for H, K in list(DEFAULT_GRID) + args.grid]
     nH, nK = args.naive
-    naive = bench_sampling(module, x, nH, nK, precision="fp32", naive=True, **sample)
-    result["naive"] = {k: naive[k] for k in ("H", "K", "batch", "poses_per_s", "mflop_per_pose")}
+    ids = torch.arange(len(x), device=device)
+    pair = [sampling_fn(module, x, ids, nH, nK, "fp32", args.chunk_rows, naive=n) for n in (False, True)]
+    batched_rate, naive_rate = paired_rates(pair, len(x), device, 2 * sizes.min_time)
+    result["naive"] = {"H": nH, "K": nK, "batch": len(x), "poses_per_s": naive_rate,
+                       "batched_poses_per_s": batched_rate, "measured": "in alternation with the batched path",
+                       "mflop_per_pose": count_flops(sampling_fn(module, x[:1], ids[:1], nH, nK, "fp32",
+                                                                 args.chunk_rows, naive=True)) / 1e6}
     xs = take(sizes.scaling_batch)
     result["scaling"] = [bench_sampling(module, xs, H, K, precision="fp32", **sample) for H, K in sizes.scaling_grid]
     for row in result["scaling"]:
@@ -481,8 +516,10 @@ def format_report(r: dict[str, Any]) -> str:
               line(f"refiner pass {f['name']} B={f['batch']}", f, f["poses_per_s"], "refiner_pass"),
               line(f"predictor {p['name']} B={p['batch']}", p, p["poses_per_s"], "predictor")]
     n = r["naive"]
-    lines.append(f"naive refine_naive H={n['H']} K={n['K']}: {n['poses_per_s']:.1f} poses/s; batched / naive = "
-                 f"{r.get('speedup_vs_naive', float('nan')):.2f}x")
+    lines.append(f"naive refine_naive H={n['H']} K={n['K']}: {n['poses_per_s']:.1f} poses/s against batched "
+                 f"{n['batched_poses_per_s']:.1f} in alternation: batched / naive = {r['speedup_vs_naive']:.2f}x")
+    lines.append("dense-equivalent (conditioning per hypothesis) fraction of fp32 matmul: " + ", ".join(
+        f"H={s['H']} K={s['K']} {s['dense_fraction_of_fp32_matmul']:.1%}" for s in r["sampling"]))
     lines += ["", f"scaling (batch {r['scaling'][0]['batch']}): {'H':>4}{'K':>4}{'poses/s':>10}{'poses*H*K/s':>13}"
                   f"{'peak MB':>9}"]
     for s in r["scaling"]:
