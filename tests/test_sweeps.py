@@ -64,3 +64,10 @@ def test_tables_from_summary(tmp_path, tiny_checkpoint):
     assert proc.returncode == 0, proc.stderr[-3000:]
     text = table5(read_summary(tmp_path / "sweep"))
     assert "| Average (P-Agg) |" in text and "H=2, K=1" in text and "oracle" in text
+    # A second sweep into the same folder: its summary holds its own job; the earlier jobs are moved aside.
+    again, rows = _sweep(tmp_path, tiny_checkpoint, "sampler.H=3", "sampler.K=1")
+    assert again.returncode == 0, again.stderr[-3000:]
+    assert [r["sampler.H"] for r in rows] == ["3"]
+    (earlier,) = (tmp_path / "sweep").glob("earlier_*")
+    assert sorted(r["sampler.H"] for r in read_summary(earlier)) == ["1", "2"]
+    assert len([d for d in earlier.iterdir() if d.is_dir()]) == 2

@@ -8,6 +8,7 @@ import csv
 import io
 import json
 import logging
+from datetime import datetime
 from pathlib import Path
 from typing import Any
 
@@ -72,7 +73,25 @@ def write_summary(sweep_dir: Path) -> list[dict[str, Any]]:
 
 
 class SweepSummaryCallback(Callback):
-    """Writes the sweep summary after each job, so a failing job never loses the others' results."""
+    """Writes the sweep summary after each job, so a failing job never loses the others' results.
+
+    Job folders of an earlier sweep with the same ``hydra.sweep.dir`` are moved, with their summary, into
+    ``earlier_<time>/`` inside it when the sweep starts: one summary never mixes two sweeps, nothing is lost.
+    """
+
+    def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
+        sweep_dir = Path(config.hydra.sweep.dir)
+        if not sweep_dir.is_dir():
+            return
+        earlier = [d for d in sweep_dir.iterdir() if d.is_dir() and (d / ".hydra").is_dir()]
+        if not earlier:
+            return
+        keep = sweep_dir / f"earlier_{datetime.now():%Y-%m-%d_%H-%M-%S-%f}"
+        keep.mkdir()
+        for path in earlier + [sweep_dir / n for n in ("summary.csv", "summary.md") if (sweep_dir / n).is_file()]:
+            path.rename(keep / path.name)
+        log.warning("hydra.sweep.dir=%s held %d job folder(s) of an earlier sweep: moved to %s", sweep_dir,
+                    len(earlier), keep)
 
     def on_job_end(self, config: DictConfig, job_return: JobReturn, **kwargs: Any) -> None:
         if config.hydra.mode is None or config.hydra.mode.name != "MULTIRUN":
