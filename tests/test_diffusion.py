@@ -365,7 +365,7 @@ def test_batched_sgct_equals_naive(diffusion, flip):
     torch.manual_seed(0)
     sgct = build_refiner("sgct_prm", inference_chunk=8).eval()
     x, y_bar = random_2d(3, 26), random_poses(3, 27)
-    rec = CallRecorder(sgct)
+    rec = CallRecorder(sgct).eval()
     a = refine(rec, x, y_bar, diffusion, H=5, K=2, flip=flip, seed=1, chunk_rows=12)
     b = refine_naive(sgct, x, y_bar, diffusion, H=5, K=2, flip=flip, seed=1)
     torch.testing.assert_close(a, b, rtol=0, atol=1e-5)

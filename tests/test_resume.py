@@ -22,7 +22,10 @@ def _run(tmp_path: Path, run_dir: Path, *extra: str) -> subprocess.CompletedProc
     env = {**os.environ, "PYTHONPATH": str(REPO / "tests"), "OMP_NUM_THREADS": "1"}
     cmd = [sys.executable, str(REPO / "train.py"), *TINY, *EPOCHS, f"hydra.run.dir={run_dir}",
            f"paths.cache_dir={tmp_path / 'cache'}", f"paths.log_dir={tmp_path / 'outputs'}", *extra]
-    return subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600)
+    # A shell that starts pytest in the background (nohup ... &) hands SIGINT down ignored, and Python then
+    # never raises KeyboardInterrupt: give the child the default disposition, as an interactive run has.
+    return subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600,
+                          preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
 
 
 def _signal_at(kind: str, epoch: int, batch: int, signum: str) -> list[str]:
