@@ -43,6 +43,7 @@ for kp in $PROTOCOLS; do
   cp "$run/per_action.csv" docs/results/cmu_${kp}_h1k1_per_action.csv
   for spec in "1 $T5_LIMIT_K1" "100 $T5_LIMIT_K100"; do
     set -- $spec
+    rm -rf multirun/table5/cmu_${kp}_K$1  # a sweep folder holds one sweep (earlier jobs are refused)
     stage "table5 $kp K=$1" $PY eval.py -m experiment=table5 ckpt_path=checkpoints/cmu/$kp/refiner.ckpt \
       sampler.K=$1 data.limit=$2 sampler.H=1,10,200 hydra.sweep.dir=multirun/table5/cmu_${kp}_K$1 \
       eval.figures=0 "${QUIET[@]}"
