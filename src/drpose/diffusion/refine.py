@@ -2,10 +2,11 @@
 
 All B*H (sample, hypothesis) rows go through the refiner together, chunked over rows so that memory stays
 bounded; each chunk runs all K steps. Refiners that accept ``group`` (SGCT) get one 2D pose and timestep
-per sample and flip pass instead of one per row, so their conditioning is computed once for H hypotheses. Every row's noise is the counter-based noise of
-(seed, sample id, hypothesis id, step) (step 0: the start y_T; step k+1: the fresh noise of DDIM step k),
-and the refiner sees each row independently, so the hypotheses do not depend on the chunk size, the
-batch composition or H (hypothesis i is the same for H=10 and H=200).
+per sample and flip pass instead of one per row, so their conditioning is computed once for H hypotheses.
+Every row's noise is the counter-based noise of (seed, sample id, hypothesis id, step) (step 0: the start
+y_T; step k+1: the fresh noise of DDIM step k), and the refiner sees each row independently, so the
+hypotheses do not depend on the chunk size, the batch composition or H (hypothesis i is the same for
+H=10 and H=200).
 """
 
 from __future__ import annotations

@@ -119,7 +119,7 @@ class SGCTRefiner(nn.Module):
     ``prm_gate="xy"`` gates x and y as published (z is the SGCT's); ``"xyz"`` gates all three.
     In eval mode without gradients, batches run in slices of ``inference_chunk`` rows (same result).
     ``forward(..., group=G)`` takes one 2D pose and timestep per G consecutive rows (the H hypotheses of
-    a sample): the conditioning, a quarter of the FLOPs, is computed once per group.
+    a sample): the conditioning, 28% of a pass's FLOPs, is computed once per group.
     """
 
     accepts_group = True  # drpose.diffusion.refine passes group=H
