@@ -18,7 +18,14 @@ from typing import Any
 
 import torch
 
-from drpose.metrics.uncertainty import MIN_SIGMA_MM, expected_calibration_error, gaussian_nll, pit
+from drpose.metrics.uncertainty import (
+    CONFIDENCE_LEVELS,
+    MIN_SIGMA_MM,
+    chi3_cdf,
+    expected_calibration_error,
+    gaussian_nll,
+    pit,
+)
 
 SCALE_GRID = torch.logspace(-2, 3, 1158, dtype=torch.float64)  # ratio 1.01 between neighbours
 
@@ -45,10 +52,27 @@ def fit_per_joint_ml(sigma: torch.Tensor, error: torch.Tensor) -> torch.Tensor:
     return (_ratio2(sigma, error).mean(0) / 3).sqrt()
 
 
+def chi3_quantile(p: torch.Tensor) -> torch.Tensor:
+    """Inverse of :func:`~drpose.metrics.uncertainty.chi3_cdf` for p in (0, 1), by bisection (float64)."""
+    lo, hi = torch.zeros_like(p, dtype=torch.float64), torch.full_like(p, 12.0, dtype=torch.float64)
+    for _ in range(60):
+        mid = (lo + hi) / 2
+        below = chi3_cdf(mid) < p
+        lo, hi = torch.where(below, mid, lo), torch.where(below, hi, mid)
+    return (lo + hi) / 2
+
+
 def _best_on_grid(sigma: torch.Tensor, error: torch.Tensor) -> torch.Tensor:
-    """The grid scale with the lowest ECE of these joints (any shape)."""
-    eces = torch.stack([expected_calibration_error(pit(error, sigma * s)) for s in SCALE_GRID])
-    return SCALE_GRID[eces.argmin()]
+    """The grid scale with the lowest ECE of these joints (any shape).
+
+    u = F(r / s) <= p exactly when r <= s q_p (r = error / sigma, q_p the chi-3 quantile), so one sort
+    of r gives the observed shares at every scale of the grid.
+    """
+    r = (error / sigma.clamp_min(MIN_SIGMA_MM)).flatten().sort().values
+    levels = torch.tensor(CONFIDENCE_LEVELS, dtype=torch.float64)
+    edges = SCALE_GRID[:, None] * chi3_quantile(levels)[None, :]  # (S, L)
+    observed = torch.searchsorted(r, edges.contiguous(), right=True).to(torch.float64) / r.numel()
+    return SCALE_GRID[(observed - levels).abs().mean(1).argmin()]
 
 
 def fit_global_ece(sigma: torch.Tensor, error: torch.Tensor) -> torch.Tensor:

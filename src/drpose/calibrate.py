@@ -1,0 +1,178 @@
+"""Calibrated uncertainty in the entry points: the ``uncertainty/*`` results of an eval, the calibration
+fitted on the validation split (after stage 2, or by ``eval.py eval.split=val eval.calibrate=fit``),
+and its storage in ``refiner.ckpt`` (docs/uncertainty.md).
+
+A checkpoint's ``calibration`` is ``{"K<K>": entry}``, one entry per number of sampling steps K (the
+spread grows with K), each of plain floats, ints, strings and lists (loads with ``weights_only=True``):
+``kind``, ``scale`` (one float per non-root joint), ``H``, ``K``, ``sampler``, ``eta``, ``split``,
+``n_poses``, ``folds`` and ``heldout`` (held-out validation ECE and NLL of every candidate fit).
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+from typing import Any
+
+import torch
+from hydra.utils import instantiate
+from omegaconf import DictConfig, OmegaConf
+
+from drpose.checkpoint import load_checkpoint, save_checkpoint
+from drpose.metrics.calibration import choose_calibration
+from drpose.metrics.uncertainty import summarize
+
+log = logging.getLogger("drpose")
+CALIBRATE_MODES = ("stored", "fit", "none")
+DEFINITION = ("isotropic 3D Gaussian per non-root joint centred on j_agg, sigma = scale x unbiased per-coordinate "
+              "std of the H hypotheses around their mean; ECE: quantile calibration over p = 0.01..0.99 (chi-3 PIT)")
+
+
+def entry_key(sampler: dict[str, Any]) -> str:
+    return f"K{int(sampler['K'])}"
+
+
+def stored_scale(calibration: dict[str, Any] | None, sampler: dict[str, Any]) -> tuple[torch.Tensor | None, str]:
+    """The stored (J-1,) scale for the sampler's K and a description, or (None, why there is none)."""
+    key = entry_key(sampler)
+    if not calibration:
+        return None, "none: the checkpoint stores no calibration (scale 1)"
+    entry = calibration.get(key)
+    if entry is None:
+        return None, f"none: the checkpoint stores calibrations for {sorted(calibration)}, not {key} (scale 1)"
+    for name in ("H", "sampler", "eta"):
+        if name in sampler and entry.get(name) != sampler[name]:
+            log.warning("calibration %s was fitted with %s=%s, this eval uses %s=%s", key, name, entry.get(name), name, sampler[name])
+    return (torch.tensor(entry["scale"], dtype=torch.float64),
+            f"{entry['kind']} fitted on {entry['n_poses']} {entry['split']} poses at H={entry['H']}, K={entry['K']}")
+
+
+def fit_entry(arrays: dict[str, torch.Tensor], sampler: dict[str, Any], split: str) -> dict[str, Any]:
+    """A checkpoint calibration entry fitted on these validation arrays (see the module docstring)."""
+    if split != "val":
+        raise ValueError(f"a calibration is fitted on the validation split only, not on '{split}'")
+    fit = choose_calibration(arrays["sigma"], arrays["error"])
+    return {**fit, "H": int(sampler["H"]), "K": int(sampler["K"]), "sampler": str(sampler.get("sampler")),
+            "eta": float(sampler.get("eta", 1.0)), "split": split}
+
+
+def store_calibration(src: str | Path, dst: str | Path, entries: dict[str, dict[str, Any]]) -> Path:
+    """Write checkpoint ``src`` to ``dst`` with ``entries`` added to (replacing same-K) its calibration."""
+    ckpt = load_checkpoint(src)
+    ckpt["calibration"] = {**(ckpt.get("calibration") or {}), **entries}
+    save_checkpoint(ckpt, dst)
+    return Path(dst)
+
+
+def has_uncertainty(module: Any) -> bool:
+    metric = getattr(module.evaluator, "uncertainty", None)
+    return metric is not None and metric.update_called
+
+
+def uncertainty_results(module: Any, cfg: DictConfig, run_dir: Path, loggers: list[Any], checkpoint: str | None,
+                        is_zero: bool) -> dict[str, Any]:
+    """The ``uncertainty/*`` keys of this eval (none for H = 1), with the calibration of ``eval.calibrate``.
+
+    ``stored`` applies the checkpoint's calibration for this K (scale 1 and a warning if it has none);
+    ``fit`` (with ``eval.split=val`` only) fits one on this split, reports it in-sample and writes
+    ``<run>/checkpoints/refiner/refiner.ckpt`` = the input checkpoint with it added; ``none`` uses scale 1.
+    """
+    mode = str(cfg.eval.get("calibrate", "stored"))
+    if mode not in CALIBRATE_MODES:
+        raise ValueError(f"eval.calibrate={mode}: expected one of {CALIBRATE_MODES}")
+    if not has_uncertainty(module):
+        if mode == "fit":
+            raise ValueError("eval.calibrate=fit needs the refined hypotheses: a refiner checkpoint and sampler.H >= 2")
+        return {}
+    arrays = module.evaluator.uncertainty.compute()
+    sampler = OmegaConf.to_container(cfg.sampler, resolve=True)
+    split = str(cfg.eval.get("split", "test"))
+    out: dict[str, Any] = {}
+    if mode == "fit":
+        if split != "val":
+            raise ValueError(f"eval.calibrate=fit fits on the validation split only: add eval.split=val (got {split})")
+        entry = fit_entry(arrays, sampler, split)
+        scale, note = torch.tensor(entry["scale"], dtype=torch.float64), f"{entry['kind']} fitted on these poses (in-sample)"
+        out["uncertainty/fit"] = entry
+        if is_zero and checkpoint is not None:
+            dst = store_calibration(checkpoint, Path(run_dir) / "checkpoints" / "refiner" / "refiner.ckpt", {entry_key(sampler): entry})
+            out["uncertainty/calibrated_checkpoint"] = str(dst)
+            log.info("calibration %s (%s) stored in %s", entry_key(sampler), entry["kind"], dst)
+    elif mode == "stored":
+        scale, note = stored_scale(getattr(module, "calibration", None), sampler)
+        if scale is None:
+            log.warning("uncertainty: %s, so uncertainty/ece equals uncertainty/ece_raw", note)
+    else:
+        scale, note = None, "none: eval.calibrate=none (scale 1)"
+    res = summarize(arrays["sigma"], arrays["error"], 1.0 if scale is None else scale,
+                    baselines={"root_distance": arrays["root_distance"]})
+    out.update({f"uncertainty/{k}": v for k, v in res.items() if isinstance(v, float)})
+    out["uncertainty/scale"] = None if scale is None else [float(s) for s in scale]
+    out["uncertainty/calibration"] = note
+    out["uncertainty/definition"] = DEFINITION
+    if is_zero:
+        save_uncertainty_figures(res, arrays, scale, Path(run_dir) / "figures", loggers, split)
+    return out
+
+
+def save_uncertainty_figures(res: dict[str, Any], arrays: dict[str, torch.Tensor], scale: torch.Tensor | None,
+                             folder: Path, loggers: list[Any], split: str) -> list[Path]:
+    """reliability.png and sparsification.png (with the root-distance baseline) in ``folder`` and to W&B."""
+    from drpose import vis_uncertainty as vu
+    from drpose.metrics.uncertainty import sparsification
+
+    folder.mkdir(parents=True, exist_ok=True)
+    rel, spa = folder / "reliability.png", folder / "sparsification.png"
+    vu.plot_reliability(res["levels"], res["observed_raw"], res["observed"], res["ece_raw"], res["ece"], rel,
+                        title=f"reliability ({split}, {arrays['error'].numel()} joints)")
+    sp = res["sparsification"]
+    base = sparsification(arrays["error"], arrays["root_distance"])["curve"]
+    vu.plot_sparsification(sp["fraction"], sp["curve"], sp["oracle"], res["ause"], spa,
+                           baselines={"distance from the root": base}, title=f"sparsification ({split})")
+    for lg in loggers:
+        if hasattr(lg, "log_image"):
+            lg.log_image(key="test/uncertainty", images=[str(rel), str(spa)], caption=[rel.stem, spa.stem])
+    return [rel, spa]
+
+
+def validation_arrays(module: Any, dm: Any, cfg: DictConfig, run_dir: Path,
+                      sampler: dict[str, Any]) -> tuple[dict[str, torch.Tensor], bool]:
+    """Sigma and error arrays of the validation split under ``sampler`` (a test pass, nothing written),
+    and whether this process is the global rank zero."""
+    from drpose.runner import build_trainer
+
+    dm.eval_split = "val"
+    module.test_sampler = dict(sampler)
+    module.per_step = False
+    module.cfg = {**module.cfg, "eval": {"figures": 0}}
+    trainer = build_trainer(cfg, run_dir, callbacks=[], max_epochs=1, loggers=[])
+    trainer.test(module, datamodule=dm, verbose=False)
+    return module.evaluator.uncertainty.compute(), trainer.is_global_zero
+
+
+def calibrate_after_training(ckpt_path: Path, cfg: DictConfig, run_dir: Path) -> None:
+    """Fit a calibration on the validation split for each K of ``calibration.K`` and store it in ``ckpt_path``."""
+    from drpose.runner import load_drpose
+
+    ccfg = cfg.get("calibration") or {}
+    ks = [int(k) for k in (ccfg.get("K") or [])]
+    sampler = OmegaConf.to_container(cfg.sampler, resolve=True)
+    if not ks or int(sampler["H"]) < 2:
+        log.info("no calibration fitted (calibration.K=%s, sampler.H=%s)", ks, sampler["H"])
+        return
+    limit = ccfg.get("limit")
+    if cfg.data.get("limit") is not None:
+        limit = min(int(cfg.data.limit), int(limit)) if limit is not None else int(cfg.data.limit)
+    dm = instantiate(cfg.data, limit=limit)
+    if not dm.has_split("val"):
+        log.warning("no validation split: refiner.ckpt stores no calibration, so evals report ece = ece_raw")
+        return
+    module, _ = load_drpose(ckpt_path)
+    entries, is_zero = {}, True
+    for k in ks:
+        arrays, is_zero = validation_arrays(module, dm, cfg, run_dir, {**sampler, "K": k})
+        entries[f"K{k}"] = fit_entry(arrays, {**sampler, "K": k}, "val")
+        log.info("calibration K=%d on %d validation poses: %s, scale %s", k, entries[f"K{k}"]["n_poses"],
+                 entries[f"K{k}"]["kind"], [round(s, 2) for s in entries[f"K{k}"]["scale"]])
+    if is_zero:
+        store_calibration(ckpt_path, ckpt_path, entries)
