@@ -19,8 +19,9 @@ from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
 from drpose.checkpoint import load_checkpoint, save_checkpoint
+from drpose.io import atomic_write_npz
 from drpose.metrics.calibration import choose_calibration
-from drpose.metrics.uncertainty import summarize
+from drpose.metrics.uncertainty import hypothesis_sigma, summarize
 
 log = logging.getLogger("drpose")
 CALIBRATE_MODES = ("stored", "fit", "none")
@@ -45,6 +46,21 @@ def stored_scale(calibration: dict[str, Any] | None, sampler: dict[str, Any]) ->
             log.warning("calibration %s was fitted with %s=%s, this eval uses %s=%s", key, name, entry.get(name), name, sampler[name])
     return (torch.tensor(entry["scale"], dtype=torch.float64),
             f"{entry['kind']} fitted on {entry['n_poses']} {entry['split']} poses at H={entry['H']}, K={entry['K']}")
+
+
+def joint_uncertainty(hyps: torch.Tensor, calibration: dict[str, Any] | None, sampler: dict[str, Any],
+                      root: int = 0) -> torch.Tensor:
+    """Calibrated per-joint uncertainty (B, J) of hypotheses (B, H >= 2, J, 3), in their units: the stored
+    scale for the sampler's K times the hypotheses' sigma (scale 1 and a warning without one; root: 0)."""
+    sigma = hypothesis_sigma(hyps)  # (B, J)
+    scale, note = stored_scale(calibration, sampler)
+    if scale is None:
+        log.warning("uncertainty is the raw spread: %s", note)
+        return sigma
+    joints = [j for j in range(sigma.shape[1]) if j != root]
+    out = torch.zeros_like(sigma)
+    out[:, joints] = sigma[:, joints] * scale.to(sigma)
+    return out
 
 
 def fit_entry(arrays: dict[str, torch.Tensor], sampler: dict[str, Any], split: str) -> dict[str, Any]:
@@ -76,6 +92,9 @@ def uncertainty_results(module: Any, cfg: DictConfig, run_dir: Path, loggers: li
     ``stored`` applies the checkpoint's calibration for this K (scale 1 and a warning if it has none);
     ``fit`` (with ``eval.split=val`` only) fits one on this split, reports it in-sample and writes
     ``<run>/checkpoints/refiner/refiner.ckpt`` = the input checkpoint with it added; ``none`` uses scale 1.
+    Rank zero also writes ``figures/reliability.png``, ``figures/sparsification.png`` and
+    ``uncertainty.npz`` (per non-root joint of each row: ``sigma``, ``error``, ``root_distance`` in mm,
+    ``row``, the applied ``scale`` and the ``joints`` indices).
     """
     mode = str(cfg.eval.get("calibrate", "stored"))
     if mode not in CALIBRATE_MODES:
@@ -112,6 +131,11 @@ def uncertainty_results(module: Any, cfg: DictConfig, run_dir: Path, loggers: li
     out["uncertainty/definition"] = DEFINITION
     if is_zero:
         save_uncertainty_figures(res, arrays, scale, Path(run_dir) / "figures", loggers, split)
+        atomic_write_npz(Path(run_dir) / "uncertainty.npz", {
+            **{k: v.numpy() for k, v in arrays.items()},
+            "scale": (torch.ones(arrays["sigma"].shape[1]) if scale is None else scale).numpy(),
+            "joints": [j for j in range(arrays["sigma"].shape[1] + 1) if j != module.evaluator.uncertainty.root],
+        })
     return out
 
 
