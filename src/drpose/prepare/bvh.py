@@ -135,9 +135,12 @@ class _Tokens:
     def number(self, context: str) -> float:
         tok, line = self.next(f"a number {context}")
         try:
-            return float(tok)
+            value = float(tok)
         except ValueError:
             raise self.error(f"expected a number {context}, found '{tok}'", line) from None
+        if not np.isfinite(value):
+            raise self.error(f"expected a finite number {context}, found '{tok}'", line)
+        return value
 
     def peek(self) -> str | None:
         return self.items[self.pos][0] if self.pos < len(self.items) else None
@@ -150,7 +153,7 @@ def _parse_node(tokens: _Tokens, name: str, parent: int, nodes: list[BvhNode]) -
     offset = np.array([tokens.number(f"(OFFSET of joint '{name}')") for _ in range(3)])
     tokens.expect("CHANNELS", f"after the OFFSET of joint '{name}'")
     count_tok, count_line = tokens.next(f"the channel count of joint '{name}'")
-    if not count_tok.isdigit():
+    if not (count_tok.isascii() and count_tok.isdigit()):
         raise tokens.error(f"expected the channel count of joint '{name}', found '{count_tok}'", count_line)
     channels = []
     for _ in range(int(count_tok)):
@@ -216,8 +219,8 @@ def read_bvh(path: str | Path) -> BvhMotion:
     except ValueError:
         raise BvhError(f"{path}, lines {body[0][0]}-{body[1][0]}: bad frame count '{frames_text}' or "
                        f"frame time '{time_text}'") from None
-    if frame_time <= 0:
-        raise BvhError(f"{path}, line {body[1][0]}: Frame Time must be positive, found {frame_time}")
+    if not 0 < frame_time < np.inf:
+        raise BvhError(f"{path}, line {body[1][0]}: Frame Time must be a positive number, found {time_text}")
     rows = body[2:]
     width = sum(len(n.channels) for n in nodes)
     if len(rows) < num_frames:
@@ -241,4 +244,8 @@ def read_bvh(path: str | Path) -> BvhMotion:
                 except ValueError:
                     raise BvhError(f"{path}, line {number}: frame {k}: value '{tok}' is not a number") from None
         raise
+    if not np.all(np.isfinite(values)):
+        k = int(np.argwhere(~np.isfinite(values))[0][0])
+        raise BvhError(f"{path}, line {rows[k][0]}: frame {k}: non-finite channel value (nan, inf or beyond "
+                       f"the float range); expected finite numbers")
     return BvhMotion(nodes, frame_time, values, path)
