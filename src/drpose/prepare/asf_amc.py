@@ -89,14 +89,18 @@ class _Lines:
     def error(self, line: int, message: str) -> AsfAmcError:
         return AsfAmcError(f"{self.path}, line {line}: {message}")
 
-    def numbers(self, line: int, tokens: list[str], count: int, what: str) -> np.ndarray:
+    def numbers(self, line: int, tokens: list[str], count: int, what: str, allow_inf: bool = False) -> np.ndarray:
         expected = f"{count} number{'s' if count > 1 else ''}"
         if len(tokens) != count:
             raise self.error(line, f"{what}: expected {expected}, found {len(tokens)} values")
         try:
-            return np.array([float(t) for t in tokens])
+            values = np.array([float(t) for t in tokens])
         except ValueError:
             raise self.error(line, f"{what}: expected {expected}, found '{' '.join(tokens)}'") from None
+        if np.isnan(values).any() or (not allow_inf and np.isinf(values).any()):
+            raise self.error(line, f"{what}: expected {'' if allow_inf else 'finite '}numbers, found non-finite "
+                                   f"'{' '.join(tokens)}'")
+        return values
 
 
 def _parse_bone(lines: _Lines, begin_line: int) -> AsfBone:
@@ -121,6 +125,8 @@ def _parse_bone(lines: _Lines, begin_line: int) -> AsfBone:
             fields["direction"] = lines.numbers(number, rest, 3, "direction")
         elif key == "length":
             fields["length"] = float(lines.numbers(number, rest, 1, "length")[0])
+            if fields["length"] < 0:
+                raise lines.error(number, f"length: expected a non-negative number, found '{rest[0]}'")
         elif key == "axis":
             if len(rest) != 4 or sorted(rest[3].upper()) != ["X", "Y", "Z"]:
                 raise lines.error(number, f"axis: expected 3 angles and an order such as XYZ, found '{text}'")
@@ -135,7 +141,7 @@ def _parse_bone(lines: _Lines, begin_line: int) -> AsfBone:
             limits, remaining = [], text[len("limits"):]
             while True:
                 pair = remaining.replace("(", " ").replace(")", " ").split()
-                limits.append(tuple(lines.numbers(number, pair, 2, "limits")))
+                limits.append(tuple(lines.numbers(number, pair, 2, "limits", allow_inf=True)))
                 if len(limits) == len(fields["dof"]) or lines.pos >= len(lines.items):
                     break
                 number, remaining = lines.items[lines.pos]
@@ -166,6 +172,8 @@ def read_asf(path: str | Path) -> AsfSkeleton:
         if section == ":units":
             if key == "length":
                 skel.length_unit = float(lines.numbers(number, rest, 1, "units length")[0])
+                if not skel.length_unit > 0:
+                    raise lines.error(number, f"units length: expected a positive number, found '{rest[0]}'")
             elif key == "angle":
                 if rest not in (["deg"], ["rad"]):
                     raise lines.error(number, f"angle unit: expected 'deg' or 'rad', found '{' '.join(rest)}'")
@@ -244,7 +252,7 @@ class AmcMotion:
             c = _euler(bone.axis, bone.axis_order, deg_file)  # (3, 3)
             if bone.dof:
                 m = _euler(self.values[bone.name], "".join(d[1] for d in bone.dof), self.degrees)
-                out[:, j] = c @ m @ c.T  # SPEC: local rotation C M C^-1 (C orthonormal: C^-1 = C^T)
+                out[:, j] = c @ m @ c.T  # local rotation C M C^-1 (C orthonormal: C^-1 = C^T)
             else:
                 out[:, j] = np.eye(3)
         return out
@@ -303,7 +311,7 @@ def read_amc(path: str | Path, skeleton: AsfSkeleton) -> AmcMotion:
                 degrees = text.upper() == ":DEGREES"
             continue
         tokens = text.split()
-        if len(tokens) == 1 and tokens[0].isdigit():
+        if len(tokens) == 1 and tokens[0].isascii() and tokens[0].isdigit():
             close_frame(number)
             if int(tokens[0]) != frame + 1:
                 raise AsfAmcError(f"{path}, line {number}: expected frame number {frame + 1}, found {tokens[0]}")
@@ -321,9 +329,11 @@ def read_amc(path: str | Path, skeleton: AsfSkeleton) -> AmcMotion:
                               f"{len(values)}")
         for tok in values:
             try:
-                float(tok)
+                value = float(tok)
             except ValueError:
                 raise AsfAmcError(f"{path}, line {number}: bone '{name}': value '{tok}' is not a number") from None
+            if not np.isfinite(value):
+                raise AsfAmcError(f"{path}, line {number}: bone '{name}': value '{tok}' is not a finite number")
         seen.add(name)
         rows[name].append(values)
     if frame == 0:
