@@ -1,6 +1,6 @@
 # python train.py [data=..] [predictor=..] [refiner=..] [sampler=..] [experiment=..]
-# Stage 1 trains the predictor (skipped when predictor.ckpt is given), stage 2 freezes it and trains the
-# refiner (skipped when refiner=none); then the test split is evaluated exactly as eval.py does.
+# Stage 1 trains the predictor (skipped when stages.predictor.ckpt is given), stage 2 freezes it and
+# trains the refiner (skipped when refiner=none); then the test split is evaluated exactly as eval.py does.
 defaults:
   - _self_
   - data: synthetic
@@ -25,15 +25,19 @@ callbacks: {}
 optim:
   lr: 5.0e-4
   amsgrad: true
-  # After each epoch e (1-based): lr *= decay_every_5 if e % 5 == 0 else decay (SPEC sections 4 and 8).
+  # After each epoch e (1-based): lr *= decay_every_5 if e % 5 == 0 else decay (docs/method.md#training).
   decay: 0.95
   decay_every_5: 0.5
 
 stages:
   predictor:
     max_epochs: 5
-    # DC-GCT is trained with the weighted MPJPE, HTNet with plain MPJPE (SPEC section 4).
-    loss: ${oc.select:predictor.loss,weighted_mpjpe}
+    # A trained predictor (the predictor.ckpt of an earlier run): when given, stage 1 is skipped.
+    ckpt: null
+    # The stage-1 loss of each predictor (docs/method.md#training): DC-GCT is trained with the weighted
+    # MPJPE, HTNet with plain MPJPE. A new predictor adds its entry, or set stages.predictor.loss directly.
+    loss: ${stages.predictor.loss_by_predictor.${predictor.name}}
+    loss_by_predictor: {dcgct: weighted_mpjpe, htnet: mpjpe, mlp: mpjpe}
   refiner:
     max_epochs: 10
     loss: weighted_mpjpe

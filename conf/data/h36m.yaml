@@ -1,4 +1,9 @@
-# Human3.6M in the VideoPose3D layout (SPEC section 2). Files from `drpose-prepare h36m` under root.
+# Human3.6M in the VideoPose3D layout (docs/method.md#human36m-data). Files from `drpose-prepare h36m`
+# under root.
+defaults:
+  - _base
+  - _self_
+
 _target_: drpose.data.h36m.H36MDataModule
 root: ${paths.data_dir}/h36m
 file_3d: data_3d_h36m.npz
@@ -12,10 +17,3 @@ val_clip_every: 10                       # every 10th clip of each training subj
 train_subjects: [S1, S5, S6, S7, S8]
 val_subjects: []
 test_subjects: [S9, S11]
-batch_size: 512
-eval_batch_size: null
-num_workers: 0
-flip_train: true
-stride: 1
-test_stride: 1
-limit: null

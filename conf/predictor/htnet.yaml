@@ -1,9 +1,7 @@
-# HTNet initial predictor (SPEC section 4), 3,048,489 parameters with these defaults.
+# HTNet initial predictor (docs/method.md#initial-predictors), 3,048,489 parameters with these defaults.
+# Every key but `name` is an argument of drpose.models.htnet.HTNet; stage-1 training settings (loss,
+# checkpoint) are under `stages.predictor` in conf/train.yaml.
 name: htnet
-# Optional path to a trained predictor checkpoint; when given, stage 1 is skipped.
-ckpt: null
-# Training loss of stage 1 (SPEC section 4: HTNet uses the plain MPJPE).
-loss: mpjpe
 dim: 240              # three streams of dim / 3
 depth: 3
 num_heads: 8
@@ -11,4 +9,3 @@ gcn_hidden: 384
 mlp_hidden: 1024
 dropout: 0.1
 drop_path: [0.1, 0.3]  # linearly spaced over the blocks
-inference_chunk: 256   # rows per slice in eval mode without gradients (same result, cache-friendly)

@@ -1,4 +1,4 @@
-# Single hypothesis, one DDIM step: the paper's "single hypothesis" rows (SPEC 9).
+# Single hypothesis, one DDIM step: the paper's "single hypothesis" rows (docs/method.md#evaluation-protocol).
 defaults:
   - default
   - _self_

@@ -21,7 +21,7 @@ StepCallback = Callable[[dict[str, Any]], None]
 
 @dataclass(frozen=True)
 class DDIMStep:
-    """Host-side float64 coefficients of one DDIM step ``t -> t_next`` (SPEC 6)."""
+    """Host-side float64 coefficients of one DDIM step ``t -> t_next`` (docs/method.md#ddim-sampling)."""
 
     t: int
     t_next: int
@@ -46,7 +46,7 @@ def ddim_steps(grid: Sequence[tuple[int, int]], alpha_bar: torch.Tensor, eta: fl
             raise ValueError(f"DDIM: grid pair (t={t}, t_next={t_next}) needs 0 <= t < {T} and -1 <= t_next < t")
         ab_t = ab[t]
         ab_next = ab[t_next] if t_next >= 0 else 1.0
-        # sigma = eta sqrt((1 - ab_t/ab_next)(1 - ab_next)/(1 - ab_t)), c = sqrt(1 - ab_next - sigma^2) (SPEC 6)
+        # sigma = eta sqrt((1 - ab_t/ab_next)(1 - ab_next)/(1 - ab_t)), c = sqrt(1 - ab_next - sigma^2)
         sigma = eta * math.sqrt((1.0 - ab_t / ab_next) * (1.0 - ab_next) / (1.0 - ab_t))
         c = math.sqrt(max(1.0 - ab_next - sigma**2, 0.0))
         steps.append(DDIMStep(t, t_next, math.sqrt(ab_t), math.sqrt(1.0 - ab_t), math.sqrt(ab_next), c, sigma))
@@ -67,7 +67,7 @@ def sample_ddim(
 ) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:
     """DDIM with x0-prediction from y_T (N, ...): returns y0 and, with return_steps, (K, N, ...) y0_hats.
 
-    Per step (SPEC 6): the denoiser sees y_t clamped to [-clamp, clamp], its y0_hat is clamped too;
+    Per step: the denoiser sees y_t clamped to [-clamp, clamp], its y0_hat is clamped too;
     ``eps_hat = (y_t - sqrt(ab_t) y0_hat) / sqrt(1 - ab_t)`` uses the state y_t itself (as the public
     D3DP/DRPose code does: the clamp bounds the network input only);
     ``y_next = sqrt(ab_next) y0_hat + c eps_hat + sigma z``; at t_next = -1 the result is y0_hat.

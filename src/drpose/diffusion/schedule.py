@@ -1,4 +1,4 @@
-"""Cosine noise schedule, training-time noising and the DDIM step grid (SPEC sections 1 and 6)."""
+"""Cosine noise schedule, training-time noising and the DDIM step grid (docs/method.md#diffusion)."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ def cosine_alpha_bar(T: int = 1000, s: float = 0.008) -> torch.Tensor:
     """Cumulative signal level ``alpha_bar_t`` of the cosine schedule, float64 (T,).
 
     ``f(t) = cos^2(((t / T) + s) / (1 + s) * pi / 2)``; ``beta_t = min(1 - f(t + 1) / f(t), 0.999)``;
-    ``alpha_bar_t = prod_{i <= t} (1 - beta_i)`` (SPEC 6; Nichol & Dhariwal 2021, eq. 17), all in float64.
+    ``alpha_bar_t = prod_{i <= t} (1 - beta_i)`` (Nichol & Dhariwal 2021, eq. 17), all in float64.
     """
     if not isinstance(T, int) or isinstance(T, bool) or T < 1:
         raise ValueError(f"cosine_alpha_bar: T must be a positive int, got {T!r}")
@@ -21,7 +21,7 @@ def cosine_alpha_bar(T: int = 1000, s: float = 0.008) -> torch.Tensor:
         raise ValueError(f"cosine_alpha_bar: offset s must be >= 0, got {s!r}")
     t = torch.arange(T + 1, dtype=torch.float64)  # (T + 1,)
     f = torch.cos(((t / T) + s) / (1.0 + s) * (math.pi / 2.0)) ** 2
-    betas = torch.clamp(1.0 - f[1:] / f[:-1], min=0.0, max=0.999)  # (T,) clipped (SPEC 6)
+    betas = torch.clamp(1.0 - f[1:] / f[:-1], min=0.0, max=0.999)  # (T,) clipped at 0.999
     return torch.cumprod(1.0 - betas, dim=0)  # (T,)
 
 
@@ -50,9 +50,10 @@ class GaussianDiffusion(nn.Module):
         )
 
     def q_sample(self, y0: torch.Tensor, t: torch.Tensor, noise: torch.Tensor) -> torch.Tensor:
-        """``y_t = sqrt(ab_t) y0 + sqrt(1 - ab_t) eps``, clamped to [-clamp, clamp] (SPEC 6).
+        """``y_t = sqrt(ab_t) y0 + sqrt(1 - ab_t) eps``, clamped to [-clamp, clamp].
 
-        y0, noise: (B, ...); t: (B,) int64, one timestep per sample.
+        The forward process of docs/method.md#schedule-and-training. y0, noise: (B, ...); t: (B,) int64,
+        one timestep per sample.
         """
         if noise.shape != y0.shape:
             raise ValueError(f"q_sample: noise shape {tuple(noise.shape)} != y0 shape {tuple(y0.shape)}")
@@ -69,11 +70,11 @@ class GaussianDiffusion(nn.Module):
     def sample_timesteps(
         self, B: int, generator: torch.Generator | None = None, device: torch.device | str | None = None
     ) -> torch.Tensor:
-        """(B,) int64 timesteps, uniform in 0..T-1 (SPEC 6, training)."""
+        """(B,) int64 timesteps, uniform in 0..T-1 (training)."""
         return torch.randint(0, self.T, (B,), generator=generator, device=device, dtype=torch.int64)
 
     def ddim_grid(self, K: int) -> list[tuple[int, int]]:
-        """The K (t, t_next) pairs of ``reversed(linspace(-1, T-1, K+1).int())`` (SPEC 6).
+        """The K (t, t_next) pairs of ``reversed(linspace(-1, T-1, K+1).int())`` (docs/method.md#ddim-sampling).
 
         float32 linspace and truncation towards zero, as in the public code; the last t_next is -1.
         """

@@ -1,8 +1,9 @@
 """Root trajectory from a root-relative 3D pose and its 2D keypoints (for deployable JPMA).
 
-The official JPMA adds the ground-truth root before projecting (SPEC section 7); on a user's video there is
-none, so the root translation t is estimated per frame by linear least squares on the pinhole model:
-``f (X_j + t_x) = (u_j - c) (Z_j + t_z)`` (and the same in y), weighted by the keypoint confidences.
+The official JPMA adds the ground-truth root before projecting (docs/method.md#reductions-and-metrics);
+on a user's video there is none, so the root translation t is estimated per frame by linear least squares
+on the pinhole model: ``f (X_j + t_x) = (u_j - c) (Z_j + t_z)`` (and the same in y), weighted by the
+keypoint confidences.
 """
 
 from __future__ import annotations

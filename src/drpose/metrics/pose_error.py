@@ -1,7 +1,7 @@
 """torchmetrics classes for evaluation: per-group MPJPE / P-MPJPE (Human3.6M, CMU) and PCK / AUC (3DHP).
 
 Inputs are poses in metres, ``(B, J, 3)``, root-relative; ``scale`` (default 1000) turns them into the
-millimetres every result is reported in (SPEC sections 3 and 9).
+millimetres every result is reported in (docs/method.md#evaluation-protocol).
 
 DDP: every state is a per-group sum or count reduced with ``dist_reduce_fx="sum"``, so the result does
 not depend on how samples are split across processes. One trap remains: ``DistributedSampler`` (which
@@ -83,7 +83,7 @@ class PoseErrorMetric(Metric):
     ``compute()`` returns:
 
     - ``mpjpe``, ``p_mpjpe``: group-wise ("action-wise") mean, the unweighted mean of the per-group means
-      over the groups that received samples: the Human3.6M "Average" (SPEC section 9);
+      over the groups that received samples: the Human3.6M "Average";
     - ``mpjpe_framewise``, ``p_mpjpe_framewise``: plain mean over all poses (frame-wise);
     - ``n``: number of poses counted;
     - ``per_group``: {name: {"mpjpe", "p_mpjpe", "n"}} (Python numbers) for each group with samples.
@@ -142,9 +142,10 @@ class PoseErrorMetric(Metric):
 class PCKMetric(Metric):
     """MPI-INF-3DHP PCK and AUC (percent, 14 joints) and MPJPE (mm, all joints), overall and per scene.
 
-    Everything is frame-weighted (SPEC section 3): ``pck``, ``auc``, ``mpjpe`` over all frames counted
-    ("All"), and ``per_group`` {name: {"pck", "auc", "mpjpe", "n"}} for each group with samples; with the
-    3DHP scenes GS (TS1+TS2), noGS (TS3+TS4), Outdoor (TS5+TS6) as groups these are the paper's columns.
+    Everything is frame-weighted (docs/method.md#mpi-inf-3dhp-data): ``pck``, ``auc``, ``mpjpe`` over all
+    frames counted ("All"), and ``per_group`` {name: {"pck", "auc", "mpjpe", "n"}} for each group with
+    samples; with the 3DHP scenes GS (TS1+TS2), noGS (TS3+TS4), Outdoor (TS5+TS6) as groups these are the
+    paper's columns.
     PCK counts errors strictly below ``threshold`` mm; AUC averages PCK over 0, 5, ..., 150 mm.
     """
 

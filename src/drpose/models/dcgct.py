@@ -1,4 +1,5 @@
-"""DC-GCT initial predictor: dual-chain local graph / global attention blocks (SPEC 4; 2,069,827 params).
+"""DC-GCT initial predictor: dual-chain local graph / global attention blocks (2,069,827 params;
+docs/method.md#initial-predictors).
 
 ``forward(x (B, 17, 2)) -> (B, 17, 3)`` root-relative metres, root exactly zero. Hidden state is
 joint-major (J, B, C) so the ST-GCN partitions act as plain GEMMs (see graph.py).
@@ -86,7 +87,7 @@ class DualChainBlock(nn.Module):
         self.drop_path = DropPath(drop_path)
 
     def forward(self, x: Tensor) -> Tensor:  # (J, B, C)
-        x1, x2 = x.split(self.split, dim=-1)  # SPEC 4: channels 32 | 128
+        x1, x2 = x.split(self.split, dim=-1)  # channels 32 | 128
         f = torch.cat([self.local1(x1), self.global2(x2)], dim=-1)  # first module of each chain
         f1, f2 = (f + self.fusion(self.norm_fusion(f))).split(self.split, dim=-1)  # f' = f + MLP(LN(f))
         y1, y2 = f.split(self.split, dim=-1)

@@ -1,4 +1,5 @@
-"""HTNet initial predictor: joint-, part- and body-level streams per block (SPEC 4; 3,048,489 params).
+"""HTNet initial predictor: joint-, part- and body-level streams per block (3,048,489 params;
+docs/method.md#initial-predictors).
 
 ``forward(x (B, 17, 2)) -> (B, 17, 3)`` root-relative metres, root exactly zero. Hidden state is
 joint-major (J, B, C).
@@ -122,7 +123,7 @@ class HierarchicalBlock(nn.Module):
     def forward(self, x: Tensor) -> Tensor:  # (J, B, C)
         x_joint, x_part, x_body = x.chunk(3, dim=-1)
         x_joint = self.joint(x_joint)
-        x_part = self.part(x_part + x_joint)  # SPEC 4: each stream adds the previous stream's output
+        x_part = self.part(x_part + x_joint)  # each stream adds the previous stream's output
         x_body = self.body(x_body + x_part)
         h = torch.cat([x_joint, x_part, x_body], dim=-1)
         return h + self.drop_path(self.mlp(self.norm_mlp(h)))

@@ -1,0 +1,9 @@
+# Loader settings of every DataModule (drpose.data.datamodule.PoseDataModule), included first by each
+# data option with `defaults: [_base, _self_]` (so an option's own value wins). Not a dataset by itself.
+batch_size: 512
+eval_batch_size: null                  # null = batch_size
+num_workers: 0
+flip_train: true                       # every training frame also seen mirrored
+stride: 1                              # every n-th frame of each training/validation clip
+test_stride: 1
+limit: null                            # most rows per split (evenly spaced), null = all
