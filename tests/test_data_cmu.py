@@ -11,8 +11,9 @@ import torch
 from hydra.utils import instantiate
 from omegaconf import OmegaConf
 
-from drpose.data.cameras import project_to_2d
+import drpose.config  # noqa: F401  (registers the resolvers the configs use)
 from drpose.data.cmu import CMUDataModule
+from drpose.geometry.cameras import project_to_2d
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = Path(os.environ.get("DRPOSE_SHARED", REPO.parent / "shared"))

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from drpose.data.noise import SWAP_LIMBS, DetectorNoiseConfig, apply_detector_noise
+from drpose.data.detector_noise import SWAP_LIMBS, DetectorNoiseConfig, apply_detector_noise
 
 CAMS, FRAMES = 4, 10_000
 

@@ -11,13 +11,15 @@ import pytest
 from hydra.utils import get_class, instantiate
 from omegaconf import OmegaConf
 
-from drpose.data.cameras import packaged_h36m_cameras
 from drpose.data.datamodule import PoseDataModule
-from drpose.data.mocap import MocapDataModule, read_pose_file_without_pickle, recentre_clip, to_metres_z_up
-from drpose.data.noise import DetectorNoiseConfig
-from drpose.data.skeleton import BONES, bone_lengths
+from drpose.data.detector_noise import DetectorNoiseConfig
+from drpose.data.mocap import MocapDataModule, recentre_clip, to_metres_z_up
+from drpose.data.pose_file import read_pose_file_without_pickle
 from drpose.data.synthetic import SyntheticConfig, generate_synthetic, subject_bones
 from drpose.data.validation import PoseDataError
+from drpose.geometry.calibration import packaged_h36m_cameras
+from drpose.geometry.skeleton import BONES
+from helpers import bone_lengths
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = Path(os.environ.get("DRPOSE_SHARED", REPO / ".." / "shared"))

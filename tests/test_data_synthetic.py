@@ -12,13 +12,15 @@ import torch
 from hydra.utils import get_class, instantiate
 from omegaconf import OmegaConf
 
-from drpose.data.cameras import packaged_h36m_cameras, project_to_2d
 from drpose.data.datamodule import PoseDataModule
-from drpose.data.mocap import read_pose_file_without_pickle
-from drpose.data.noise import DetectorNoiseConfig
-from drpose.data.skeleton import BONES, bone_lengths
+from drpose.data.detector_noise import DetectorNoiseConfig
+from drpose.data.pose_file import read_pose_file_without_pickle
 from drpose.data.synthetic import MOTIONS, SyntheticConfig, SyntheticDataModule, generate_synthetic
 from drpose.data.validation import PoseDataError
+from drpose.geometry.calibration import packaged_h36m_cameras
+from drpose.geometry.cameras import project_to_2d
+from drpose.geometry.skeleton import BONES
+from helpers import bone_lengths
 
 REPO = Path(__file__).resolve().parents[1]
 CLIPS = {"S1": 6, "S5": 6}

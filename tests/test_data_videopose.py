@@ -18,11 +18,12 @@ import torch
 from hydra.utils import instantiate
 from omegaconf import OmegaConf
 
-from drpose.data.cameras import load_cameras, packaged_h36m_cameras, project_to_2d
 from drpose.data.h36m import H36MDataModule
-from drpose.data.skeleton import H36M32_KEPT, flip_pose
 from drpose.data.validation import PoseDataError
 from drpose.data.videopose import VideoPoseDataModule, read_videopose
+from drpose.geometry.calibration import load_cameras, packaged_h36m_cameras
+from drpose.geometry.cameras import project_to_2d
+from drpose.geometry.skeleton import H36M32_KEPT, flip_pose
 
 REPO = Path(__file__).resolve().parents[1]
 CAMERAS = load_cameras(packaged_h36m_cameras())

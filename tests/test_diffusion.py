@@ -15,7 +15,6 @@ import torch
 from omegaconf import OmegaConf
 from torch import nn
 
-from drpose.data.skeleton import flip_pose
 from drpose.diffusion import (
     SAMPLERS,
     GaussianDiffusion,
@@ -28,6 +27,7 @@ from drpose.diffusion import (
     sample_ddim,
     splitmix64,
 )
+from drpose.geometry.skeleton import flip_pose
 
 REPO = Path(__file__).resolve().parents[1]
 

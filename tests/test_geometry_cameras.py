@@ -1,4 +1,4 @@
-"""The camera model and skeleton helpers (drpose.data.cameras / skeleton) against hand-derived numbers."""
+"""The camera model and skeleton helpers (drpose.geometry.cameras / skeleton) against hand-derived numbers."""
 
 from __future__ import annotations
 
@@ -6,17 +6,16 @@ import numpy as np
 import pytest
 import torch
 
-from drpose.data.cameras import (
-    camera_to_world,
+from drpose.geometry.calibration import load_cameras, packaged_h36m_cameras
+from drpose.geometry.cameras import (
     flip_camera,
     image_coordinates,
-    load_cameras,
     normalize_screen_coordinates,
-    packaged_h36m_cameras,
     project_to_2d,
     world_to_camera,
 )
-from drpose.data.skeleton import bone_lengths, flip_pose
+from drpose.geometry.skeleton import flip_pose
+from helpers import bone_lengths, camera_to_world
 
 
 @pytest.fixture(scope="module")

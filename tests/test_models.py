@@ -9,7 +9,7 @@ import pytest
 import torch
 from omegaconf import OmegaConf
 
-from drpose.data.skeleton import FLIP_PERM, NUM_JOINTS
+from drpose.geometry.skeleton import FLIP_PERM, NUM_JOINTS
 from drpose.models import build_predictor, build_refiner
 from drpose.models.dcgct import PartitionGraphConv
 from drpose.models.graph import (

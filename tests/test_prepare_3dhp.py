@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from drpose.prepare import cli
-from drpose.prepare.mpi3dhp import SEQUENCES, read_annotations
+from drpose.prepare.mpi3dhp import read_annotations
+from drpose.protocols import MPI3DHP_SEQUENCES as SEQUENCES
 
 h5py = pytest.importorskip("h5py")
 

@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from drpose.prepare import cli
-from drpose.prepare.check import CMU_SUBJECTS, check_folder
+from drpose.prepare.check import check_folder
+from drpose.protocols import CMU_SUBJECTS
 
 cdfwrite = pytest.importorskip("cdflib.cdfwrite")
 

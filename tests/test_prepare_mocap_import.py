@@ -10,10 +10,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from drpose.geometry.axes import y_up_to_z_up
 from drpose.prepare import cli
 from drpose.prepare.asf_amc import AsfAmcError, read_amc, read_asf
 from drpose.prepare.bvh import BvhError, read_bvh
-from drpose.prepare.mocap import load_config, map_joints, parse_units, resample, slerp, y_up_to_z_up
+from drpose.prepare.mocap_import import load_config, map_joints, parse_units, resample, slerp
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = Path(os.environ.get("DRPOSE_SHARED", REPO.parent / "shared"))

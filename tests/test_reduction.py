@@ -5,7 +5,6 @@ from __future__ import annotations
 import pytest
 import torch
 
-from drpose.data.cameras import load_cameras, packaged_h36m_cameras, project_to_2d
 from drpose.diffusion import (
     REDUCTIONS,
     aggregate_jpma,
@@ -13,6 +12,8 @@ from drpose.diffusion import (
     oracle_best_joint,
     oracle_best_pose,
 )
+from drpose.geometry.calibration import load_cameras, packaged_h36m_cameras
+from drpose.geometry.cameras import project_to_2d
 
 
 def rand(*shape: int, seed: int) -> torch.Tensor:

@@ -10,7 +10,7 @@ import torch
 from matplotlib.colors import to_rgba
 
 from drpose import vis
-from drpose.data.skeleton import LEFT, RIGHT
+from drpose.geometry.skeleton import LEFT, RIGHT
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 # A person standing in front of the camera, camera frame in metres (y points down): head up, feet down.

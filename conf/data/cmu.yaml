@@ -8,9 +8,9 @@ camera_file: cameras.json                # relative to root
 units: mm
 skip_actions: []                         # "Subject/Action" entries
 val_clip_every: 6                        # 9 of the 71 training clips (11% of frames) are validation
-train_subjects: [CMU35, CMU49, CMU02-cc, CMU05-cc, CMU06-cc]
+train_subjects: ${drpose_protocol:cmu_train_subjects}   # drpose.protocols.CMU_TRAIN_SUBJECTS
 val_subjects: []
-test_subjects: [CMU01, CMU11, CMU01-cc]
+test_subjects: ${drpose_protocol:cmu_test_subjects}     # drpose.protocols.CMU_TEST_SUBJECTS
 batch_size: 512
 eval_batch_size: null
 num_workers: 0

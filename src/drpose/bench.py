@@ -33,14 +33,14 @@ from torch.profiler import ProfilerActivity, profile
 from torch.utils.flop_counter import FlopCounterMode, addmm_flop, sdpa_backward_flop_count, sdpa_flop_count
 
 import drpose.config  # noqa: F401  (registers the resolvers the configs use)
-from drpose.checkpoint import atomic_write_json
 from drpose.diffusion.reduction import average
 from drpose.diffusion.refine import refine_naive
+from drpose.io import atomic_write_json
 from drpose.lit.drpose_module import DRPoseModule
+from drpose.locations import conf_dir
 from drpose.metrics.functional import mpjpe
 from drpose.runner import load_drpose
 
-CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
 DEFAULT_GRID = ((1, 1), (10, 1), (1, 10), (10, 10))
 # SPEC section 10: the public code on this kind of machine (2 CPU cores, fp32, 2 threads, flip TTA on), as
 # (rate, batch); DC-GCT is quoted as 1,000-1,300 poses/s, the middle is used. Ratios need the same batch.
@@ -560,7 +560,7 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     p.add_argument("--ckpt", type=Path, default=None, help="trained refiner checkpoint (default: random weights)")
     p.add_argument("--predictor", default="dcgct", help="conf/predictor/<name>.yaml without --ckpt")
     p.add_argument("--refiner", default="sgct_prm", help="conf/refiner/<name>.yaml without --ckpt")
-    p.add_argument("--conf-dir", dest="conf_dir", type=Path, default=CONF_DIR, help="the repository's conf/ folder")
+    p.add_argument("--conf-dir", dest="conf_dir", type=Path, default=conf_dir(), help="the repository's conf/ folder")
     p.add_argument("--cache-dir", dest="cache_dir", type=Path, default=None,
                    help="synthetic data cache (default paths.cache_dir)")
     p.add_argument("--seed", type=int, default=0)

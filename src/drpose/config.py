@@ -3,13 +3,16 @@
 from __future__ import annotations
 
 import os
-from pathlib import Path
 
 from omegaconf import OmegaConf
 
+from drpose.geometry.calibration import ASSET_DIR
+from drpose.locations import conf_dir
+from drpose.protocols import config_value
+
 
 def _asset(name: str) -> str:
-    path = Path(__file__).parent / "data" / "assets" / name
+    path = ASSET_DIR / name
     if not path.is_file():
         raise FileNotFoundError(f"packaged asset not found: {path}")
     return str(path)
@@ -17,8 +20,7 @@ def _asset(name: str) -> str:
 
 def _project_root() -> str:
     """The repository root for an editable install (where ``conf/`` sits), else the working directory."""
-    root = Path(__file__).resolve().parents[2]
-    return str(root) if (root / "conf").is_dir() else os.getcwd()
+    return str(conf_dir().parent) if conf_dir().is_dir() else os.getcwd()
 
 
 def _wandb_offline() -> bool:
@@ -38,6 +40,7 @@ def register_resolvers() -> None:
     OmegaConf.register_new_resolver("drpose_wandb_offline", _wandb_offline, replace=True)
     OmegaConf.register_new_resolver("drpose_root", _project_root, replace=True)
     OmegaConf.register_new_resolver("drpose_dirname", _dirname, replace=True)
+    OmegaConf.register_new_resolver("drpose_protocol", config_value, replace=True)
 
 
 register_resolvers()

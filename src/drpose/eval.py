@@ -11,8 +11,8 @@ from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
 import drpose.config  # noqa: F401  (registers resolvers)
+from drpose.locations import conf_dir
 from drpose.runner import load_drpose, run_test
-from drpose.train import CONF_DIR
 
 FROM_CKPT = "_from_ckpt_"
 
@@ -54,7 +54,7 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
     return run_test(module, dm, cfg, Path(cfg.paths.output_dir), extra={"checkpoint": str(path), "data": data_cfg})
 
 
-@hydra.main(version_base="1.3", config_path=CONF_DIR, config_name="eval")
+@hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="eval")
 def main(cfg: DictConfig) -> float | None:
     results = evaluate(cfg)
     return results.get("j_agg/mpjpe", results.get("initial/mpjpe"))

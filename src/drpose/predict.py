@@ -19,13 +19,13 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 import drpose.config  # noqa: F401  (registers resolvers)
-from drpose.checkpoint import atomic_write_bytes
-from drpose.data.skeleton import JOINT_NAMES
 from drpose.diffusion.reduction import aggregate_jpma, average
+from drpose.geometry.skeleton import JOINT_NAMES
 from drpose.inference.keypoints import Intrinsics, fill_missing, load_keypoints, normalize_for_model
 from drpose.inference.root import estimate_root
+from drpose.io import atomic_write_npz
+from drpose.locations import conf_dir
 from drpose.runner import load_drpose
-from drpose.train import CONF_DIR
 
 log = logging.getLogger("drpose")
 # Human3.6M's cameras have f ~ 1.15 x image width; the lifter was trained on that field of view.
@@ -78,7 +78,7 @@ def predict(cfg: DictConfig) -> dict[str, np.ndarray]:
 def write_outputs(out: dict[str, np.ndarray], cfg: DictConfig, run_dir: Path) -> Path:
     path = Path(cfg.output)
     path = path if path.is_absolute() else run_dir / path
-    atomic_write_bytes(path, lambda f: np.savez(f, **out))  # plain arrays: loads without pickle
+    atomic_write_npz(path, out)  # plain arrays: loads without pickle
     from drpose import vis
 
     valid = np.flatnonzero(out["valid"])
@@ -92,7 +92,7 @@ def write_outputs(out: dict[str, np.ndarray], cfg: DictConfig, run_dir: Path) ->
     return path
 
 
-@hydra.main(version_base="1.3", config_path=CONF_DIR, config_name="predict")
+@hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="predict")
 def main(cfg: DictConfig) -> Any:
     out = predict(cfg)
     path = write_outputs(out, cfg, Path(cfg.paths.output_dir))

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import csv
-import io
 import logging
 from pathlib import Path
 from typing import Any
@@ -14,7 +12,8 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
-from drpose.checkpoint import AtomicCheckpointIO, atomic_write_json, atomic_write_text, load_checkpoint
+from drpose.checkpoint import AtomicCheckpointIO, load_checkpoint
+from drpose.io import atomic_write_json, write_csv
 from drpose.lit.drpose_module import DRPoseModule
 
 log = logging.getLogger("drpose")
@@ -64,7 +63,7 @@ def build_trainer(cfg: DictConfig, run_dir: Path, callbacks: list[Any], max_epoc
 
 
 def module_cfg(ckpt: dict[str, Any], path: Path) -> dict[str, Any]:
-    """The resolved config stored in a drpose checkpoint (exported or Lightning)."""
+    """The resolved config stored in a drpose checkpoint (exported or Lightning), in today's keys."""
     cfg = ckpt.get("cfg") or (ckpt.get("hyper_parameters") or {}).get("cfg")
     if not isinstance(cfg, dict) or "predictor" not in cfg:
         raise ValueError(f"{path} is not a drpose checkpoint: it holds no resolved config ('cfg')")
@@ -137,24 +136,13 @@ def run_test(module: DRPoseModule, datamodule: L.LightningDataModule, cfg: DictC
     }
     if trainer.is_global_zero:
         atomic_write_json(run_dir / "results.json", results)
-        write_table(run_dir / "per_action.csv", table)
+        write_csv(run_dir / "per_action.csv", table)
         save_figures(module.figure_samples, run_dir / "figures", loggers)
         for lg in loggers:
             lg.log_metrics({f"test/{k}": v for k, v in flat.items() if isinstance(v, float)})
             log_table(lg, table)
         log.info("results: %s", {k: round(v, 2) for k, v in flat.items() if isinstance(v, float) and k.endswith("mpjpe")})
     return results
-
-
-def write_table(path: Path, rows: list[dict[str, Any]]) -> None:
-    if not rows:
-        return
-    keys = list(dict.fromkeys(k for r in rows for k in r))
-    buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=keys)
-    writer.writeheader()
-    writer.writerows(rows)
-    atomic_write_text(path, buf.getvalue())
 
 
 def log_table(logger: Any, rows: list[dict[str, Any]]) -> None:

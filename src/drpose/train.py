@@ -19,10 +19,10 @@ from drpose.callbacks.training import EpochSeed, SaveOnInterrupt
 from drpose.checkpoint import load_checkpoint, save_checkpoint
 from drpose.lit.drpose_module import NO_REFINER, DRPoseModule
 from drpose.lit.predictor_module import PredictorModule
+from drpose.locations import conf_dir
 from drpose.runner import build_loggers, build_trainer, load_drpose, run_test, to_dict
 
 log = logging.getLogger("drpose")
-CONF_DIR = str(Path(__file__).resolve().parents[2] / "conf")
 
 
 def resolve_run_dir(cfg: DictConfig) -> tuple[Path, bool]:
@@ -98,9 +98,9 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     ck = run_dir / "checkpoints"
     pred_export = ck / "predictor" / "predictor.ckpt"
 
-    # Stage 1: the predictor (or the one given by predictor.ckpt).
-    if cfg.predictor.get("ckpt"):
-        src = Path(cfg.predictor.ckpt)
+    # Stage 1: the predictor (or the one given by stages.predictor.ckpt).
+    if cfg.stages.predictor.get("ckpt"):
+        src = Path(cfg.stages.predictor.ckpt)
         pmodule, _ = load_drpose(src)
         pred_state = {f"predictor.{k}": v for k, v in pmodule.predictor.state_dict().items()}
         log.info("stage 1 skipped: predictor from %s", src)
@@ -128,7 +128,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     return run_test(module, dm, cfg, run_dir, extra={"checkpoint": str(final), "data": cfgd["data"]})
 
 
-@hydra.main(version_base="1.3", config_path=CONF_DIR, config_name="train")
+@hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="train")
 def main(cfg: DictConfig) -> float | None:
     results = train(cfg)
     return results.get("j_agg/mpjpe", results.get("initial/mpjpe"))

@@ -10,10 +10,7 @@ from __future__ import annotations
 import csv
 import importlib.util
 import math
-import os
-import uuid
 from collections import defaultdict
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -23,7 +20,8 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from mpl_toolkits.mplot3d import Axes3D  # noqa: F401  (registers the "3d" projection)
 
-from drpose.data.skeleton import BONES, LEFT, NUM_JOINTS, RIGHT
+from drpose.geometry.skeleton import BONES, LEFT, NUM_JOINTS, RIGHT
+from drpose.io import atomic_write_path
 
 SIDE_COLOURS = {"left": "tab:blue", "right": "tab:red", "centre": "dimgray"}
 PANEL_INCHES = 3.2
@@ -44,7 +42,7 @@ def to_plot_frame(points: np.ndarray) -> np.ndarray:
 
 def save_figure(fig: Figure, path: str | Path, dpi: int = 100) -> Path:
     """Write ``fig`` (format from the suffix) atomically."""
-    return _atomic_write(Path(path), lambda tmp: fig.savefig(tmp, dpi=dpi))
+    return atomic_write_path(path, lambda tmp: fig.savefig(tmp, dpi=dpi))
 
 
 def plot_poses_3d(
@@ -151,7 +149,7 @@ def animate_poses(poses: Any, path: str | Path, fps: float = 25.0, title: str | 
         return lines
 
     anim = FuncAnimation(fig, show, frames=len(seq), interval=1000.0 / fps)
-    return _atomic_write(path, lambda tmp: anim.save(tmp, writer=PillowWriter(fps=fps)))
+    return atomic_write_path(path, lambda tmp: anim.save(tmp, writer=PillowWriter(fps=fps)))
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -159,19 +157,6 @@ def animate_poses(poses: Any, path: str | Path, fps: float = 25.0, title: str | 
 
 def _pillow_available() -> bool:
     return importlib.util.find_spec("PIL") is not None
-
-
-def _atomic_write(path: Path, write: Callable[[Path], Any]) -> Path:
-    """``write(tmp)`` to a temp file beside ``path`` with the same suffix, then rename it into place."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}{path.suffix}")  # umask applies
-    try:
-        write(Path(tmp))
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
 
 
 def _pose_array(value: Any, what: str, batched: bool = False) -> np.ndarray:

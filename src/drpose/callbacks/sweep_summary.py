@@ -5,7 +5,6 @@ A failed job is marked ``failed`` (with the error) and the other jobs' rows are 
 from __future__ import annotations
 
 import csv
-import io
 import json
 import logging
 from datetime import datetime
@@ -16,7 +15,7 @@ from hydra.core.utils import JobReturn, JobStatus
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
-from drpose.checkpoint import atomic_write_json, atomic_write_text
+from drpose.io import atomic_write_json, atomic_write_text, csv_text
 
 log = logging.getLogger("drpose")
 STATUS_FILE = "job_status.json"
@@ -59,11 +58,7 @@ def write_summary(sweep_dir: Path) -> list[dict[str, Any]]:
     if not rows:
         return rows
     keys = list(dict.fromkeys(k for r in rows for k in r))
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=keys)
-    w.writeheader()
-    w.writerows(rows)
-    atomic_write_text(sweep_dir / "summary.csv", buf.getvalue())
+    atomic_write_text(sweep_dir / "summary.csv", csv_text(rows))
     md = ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
     md += ["| " + " | ".join(_fmt(r.get(k)) for k in keys) + " |" for r in rows]
     note = ("\nPlain metric names are action-wise means, `_framewise` frame-wise; `oracle_*` columns pick "

@@ -8,6 +8,8 @@ from pathlib import Path
 import lightning as L
 import torch
 
+from drpose.seeds import epoch_seed
+
 log = logging.getLogger("drpose")
 
 
@@ -23,7 +25,7 @@ class EpochSeed(L.Callback):
     # hook and the first batch, draws from the global RNG at a moment that differs in a resumed run.
     def on_train_batch_start(self, trainer: L.Trainer, pl_module: L.LightningModule, batch, batch_idx: int) -> None:
         if batch_idx == 0:
-            torch.manual_seed(self.seed * 1_000_003 + trainer.current_epoch)
+            torch.manual_seed(epoch_seed(self.seed, trainer.current_epoch))
 
 
 class SaveOnInterrupt(L.Callback):

@@ -6,7 +6,7 @@ dicts of tensors with these keys (shapes for a batch of B):
 - ``pose_2d`` (B, 17, 2) float32, normalised image coordinates (SPEC section 2)
 - ``pose_3d`` (B, 17, 3) float32, camera frame, metres, root-relative (joint 0 = 0)
 - ``root`` (B, 3) float32, camera-frame root position in metres (the trajectory, used by JPMA)
-- ``camera`` (B, 9) float32, camera vector (see :mod:`drpose.data.cameras`)
+- ``camera`` (B, 9) float32, camera vector (see :mod:`drpose.geometry.cameras`)
 - ``action`` (B,) int64 index into ``PoseArrays.action_names`` (action *category*)
 - ``subject`` (B,) int64 index into ``PoseArrays.subject_names``
 - ``scene`` (B,) int64 index into ``PoseArrays.scene_names`` (3DHP; -1 elsewhere)
@@ -23,8 +23,9 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from drpose.data.cameras import flip_camera
-from drpose.data.skeleton import NUM_JOINTS, flip_pose
+from drpose.geometry.cameras import flip_camera
+from drpose.geometry.skeleton import NUM_JOINTS, flip_pose
+from drpose.seeds import epoch_seed
 
 
 @dataclass
@@ -134,5 +135,5 @@ class EpochShuffleSampler(torch.utils.data.Sampler[int]):
         return self.n
 
     def __iter__(self):
-        g = torch.Generator().manual_seed(self.seed * 1_000_003 + self.epoch)
+        g = torch.Generator().manual_seed(epoch_seed(self.seed, self.epoch))
         return iter(torch.randperm(self.n, generator=g).tolist())

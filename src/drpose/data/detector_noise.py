@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.signal import lfilter
 
-from drpose.data.skeleton import NUM_JOINTS
+from drpose.geometry.skeleton import NUM_JOINTS
 
 # Distal limb pairs whose left/right labels a detector confuses: (right joints, left joints).
 SWAP_LIMBS: tuple[tuple[tuple[int, ...], tuple[int, ...]], ...] = (

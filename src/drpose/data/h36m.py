@@ -6,8 +6,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from drpose.data.cameras import packaged_h36m_cameras
 from drpose.data.videopose import VideoPoseDataModule
+from drpose.geometry.calibration import packaged_h36m_cameras
 
 # VideoPose3D's evaluation leaves this clip out (a corrupt video in the original release).
 S11_DIRECTIONS = "S11/Directions"

@@ -9,7 +9,7 @@ Only the test split is read: the paper's protocol trains on Human3.6M and tests 
 Cameras (linear, no distortion). The published intrinsics are in millimetres on the sensor; with
 ``m = resolution / sensor size`` pixels per mm (the same in x and y for both cameras):
 ``f_px = f_mm * m`` and ``c_px = c_mm * m + resolution / 2``, then the usual normalisation
-(:meth:`drpose.data.cameras.Camera.intrinsic_vector`), i.e. ``f = 2 f_mm / sensor_w`` and
+(:meth:`drpose.geometry.cameras.Camera.intrinsic_vector`), i.e. ``f = 2 f_mm / sensor_w`` and
 ``c = 2 c_mm / sensor_w`` (x and y alike, since m is shared).
 """
 
@@ -22,10 +22,8 @@ from typing import Any
 
 import numpy as np
 
-from drpose.data.cameras import Camera, normalize_screen_coordinates
 from drpose.data.datamodule import PoseDataModule
 from drpose.data.dataset import PoseArrays
-from drpose.data.skeleton import NUM_JOINTS
 from drpose.data.validation import (
     PoseDataError,
     check_pose_array,
@@ -34,14 +32,12 @@ from drpose.data.validation import (
     require_known,
     require_mapping,
 )
+from drpose.geometry.cameras import Camera, normalize_screen_coordinates
+from drpose.geometry.skeleton import NUM_JOINTS
+from drpose.protocols import MPI3DHP_SEQUENCES
 
-MPI3DHP_JOINTS = (
-    "head_top", "neck", "r_shoulder", "r_elbow", "r_wrist", "l_shoulder", "l_elbow", "l_wrist",
-    "r_hip", "r_knee", "r_ankle", "l_hip", "l_knee", "l_ankle", "pelvis", "spine", "head",
-)
 # Human3.6M joint i takes 3DHP joint MPI3DHP_TO_H36M[i] (SPEC section 3).
 MPI3DHP_TO_H36M = (14, 8, 9, 10, 11, 12, 13, 15, 1, 16, 0, 5, 6, 7, 2, 3, 4)
-SEQUENCES = ("TS1", "TS2", "TS3", "TS4", "TS5", "TS6")
 SCENE_NAMES = ["GS", "noGS", "Outdoor"]
 SCENE_OF_SEQUENCE = {"TS1": 0, "TS2": 0, "TS3": 1, "TS4": 1, "TS5": 2, "TS6": 2}
 
@@ -76,11 +72,11 @@ OUTDOOR_CAMERA = SensorCamera(8.770747185, (-0.104908645, 0.104899704), (10.0, 5
 
 def sequence_camera(sequence: str) -> Camera:
     """The camera of a test sequence: the studio camera for TS1-TS4, the outdoor one for TS5-TS6."""
-    require_known([sequence], SEQUENCES, "3DHP test sequence", "MPI-INF-3DHP")
+    require_known([sequence], MPI3DHP_SEQUENCES, "3DHP test sequence", "MPI-INF-3DHP")
     return (OUTDOOR_CAMERA if sequence in ("TS5", "TS6") else STUDIO_CAMERA).to_camera(sequence)
 
 
-def read_3dhp_test(path: str | Path, sequences: Sequence[str] = SEQUENCES, stride: int = 1) -> PoseArrays:
+def read_3dhp_test(path: str | Path, sequences: Sequence[str] = MPI3DHP_SEQUENCES, stride: int = 1) -> PoseArrays:
     """Valid frames of ``sequences``; ``action`` and ``subject`` index the sequence, ``scene`` its scene."""
     if stride < 1:
         raise PoseDataError(f"stride must be a positive integer, found {stride}")
@@ -137,7 +133,7 @@ class MPIINF3DHPDataModule(PoseDataModule):
         self,
         root: str | Path,
         file_test: str = "data_test_3dhp.npz",
-        test_subjects: Sequence[str] = SEQUENCES,
+        test_subjects: Sequence[str] = MPI3DHP_SEQUENCES,
         **kwargs: Any,
     ) -> None:
         super().__init__(test_subjects=test_subjects, **kwargs)

@@ -23,22 +23,15 @@ from typing import Any
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
-from drpose.data import cameras as cameras_module
 from drpose.data import mocap as mocap_module
-from drpose.data import noise as noise_module
-from drpose.data.cameras import load_cameras
-from drpose.data.mocap import (
-    code_digest,
-    config_from_mapping,
-    digest,
-    file_digest,
-    write_2d_files,
-    write_pose_file,
-)
-from drpose.data.noise import DetectorNoiseConfig
-from drpose.data.skeleton import NUM_JOINTS
+from drpose.data.detector_noise import DetectorNoiseConfig
+from drpose.data.mocap import DERIVING_MODULES, config_from_mapping, write_2d_files
+from drpose.data.pose_file import write_pose_file
 from drpose.data.validation import PoseDataError, require_file, require_known
 from drpose.data.videopose import VideoPoseDataModule
+from drpose.geometry.calibration import load_cameras
+from drpose.geometry.skeleton import NUM_JOINTS
+from drpose.io import code_digest, digest, file_digest
 
 MOTIONS = ("Walk", "Jog", "Wave", "Squat", "Turn", "Reach")
 
@@ -492,7 +485,7 @@ class SyntheticDataModule(VideoPoseDataModule):
         self.motion_seed, self.noise_seed = int(motion_seed), int(noise_seed)
         self.source_camera_file = require_file(camera_file, "camera file (data.camera_file)").resolve()
         key = digest(
-            code_digest(cameras_module, noise_module, mocap_module, sys.modules[__name__]),
+            code_digest(*DERIVING_MODULES, mocap_module, sys.modules[__name__]),
             self.config, self.motion_seed, list(self.clips_per_subject.items()),
             file_digest(self.source_camera_file), self.noise_config, self.noise_seed,
         )

@@ -19,10 +19,8 @@ from typing import Any
 
 import numpy as np
 
-from drpose.data.cameras import Camera, load_cameras, normalize_screen_coordinates, world_to_camera
 from drpose.data.datamodule import PoseDataModule
 from drpose.data.dataset import PoseArrays
-from drpose.data.skeleton import H36M32_KEPT, LEFT, NUM_JOINTS, RIGHT
 from drpose.data.validation import (
     PoseDataError,
     check_pose_array,
@@ -30,6 +28,9 @@ from drpose.data.validation import (
     require_known,
     require_mapping,
 )
+from drpose.geometry.calibration import load_cameras
+from drpose.geometry.cameras import Camera, normalize_screen_coordinates, world_to_camera
+from drpose.geometry.skeleton import H36M32_KEPT, LEFT, NUM_JOINTS, RIGHT
 
 MAX_LENGTH_MISMATCH = 0.05  # largest tolerated 2D/3D frame-count difference, share of the longer one
 UNITS_TO_M = {"m": 1.0, "mm": 1e-3}

@@ -12,7 +12,7 @@ from typing import Any
 
 import torch
 
-from drpose.data.cameras import CAMERA_VECTOR_SIZE, project_to_2d
+from drpose.geometry.cameras import CAMERA_VECTOR_SIZE, project_to_2d
 
 
 def _check_hyps(fn: str, hyps: torch.Tensor) -> None:

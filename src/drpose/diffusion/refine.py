@@ -18,10 +18,10 @@ from typing import Any
 import torch
 from torch import nn
 
-from drpose.data.skeleton import NUM_JOINTS, flip_pose
 from drpose.diffusion.noise import row_noise
 from drpose.diffusion.samplers import SAMPLERS, Sampler
 from drpose.diffusion.schedule import GaussianDiffusion
+from drpose.geometry.skeleton import NUM_JOINTS, flip_pose
 
 Refiner = Callable[[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor], torch.Tensor]
 PRECISIONS = ("fp32", "bf16")

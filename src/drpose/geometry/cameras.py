@@ -1,4 +1,4 @@
-"""Human3.6M camera model: calibration files, world/camera transforms, projection (SPEC section 2).
+"""Human3.6M camera model: the camera vector, normalised/image coordinates, world -> camera, projection.
 
 Camera vector layout used everywhere in drpose (9 values, normalised image units):
 ``[fx, fy, cx, cy, k1, k2, k3, p1, p2]`` with ``f = f_px * 2 / w`` and ``c`` normalised like 2D joints.
@@ -6,9 +6,7 @@ Camera vector layout used everywhere in drpose (9 values, normalised image units
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import torch
@@ -35,45 +33,6 @@ class Camera:
         f = np.asarray(self.focal_length, dtype=np.float64) / self.res_w * 2.0
         c = normalize_screen_coordinates(np.asarray(self.center, dtype=np.float64), self.res_w, self.res_h)
         return np.concatenate([f, c, self.radial, self.tangential]).astype(np.float32)
-
-
-def load_cameras(path: str | Path, translation_scale: float = 1e-3) -> dict[str, list[Camera]]:
-    """Read a calibration JSON (``intrinsics`` list + ``extrinsics`` per subject) into Cameras.
-
-    ``translation_scale`` converts the file's camera centres to metres (the public files use mm).
-    """
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"camera file not found: {path}")
-    try:
-        data = json.loads(path.read_text())
-    except json.JSONDecodeError as err:
-        raise ValueError(f"camera file {path} is not valid JSON: {err}") from err
-    for key in ("intrinsics", "extrinsics"):
-        if key not in data:
-            raise KeyError(f"camera file {path} has no key '{key}' (found: {sorted(data)})")
-    intr = data["intrinsics"]
-    cams: dict[str, list[Camera]] = {}
-    for subject, extr in data["extrinsics"].items():
-        if len(extr) != len(intr):
-            raise ValueError(
-                f"camera file {path}: subject {subject} has {len(extr)} extrinsics for {len(intr)} intrinsics"
-            )
-        cams[subject] = [
-            Camera(
-                id=str(i.get("id", k)),
-                center=tuple(i["center"]),
-                focal_length=tuple(i["focal_length"]),
-                radial=tuple(i["radial_distortion"]),
-                tangential=tuple(i["tangential_distortion"]),
-                res_w=int(i["res_w"]),
-                res_h=int(i["res_h"]),
-                orientation=tuple(e["orientation"]),
-                translation=tuple(np.asarray(e["translation"], dtype=np.float64) * translation_scale),
-            )
-            for k, (i, e) in enumerate(zip(intr, extr))
-        ]
-    return cams
 
 
 def normalize_screen_coordinates(x: np.ndarray, w: float, h: float) -> np.ndarray:
@@ -106,12 +65,6 @@ def world_to_camera(x: np.ndarray, orientation, translation) -> np.ndarray:
     return _qrot(_qinverse(q), x - np.asarray(translation, dtype=x.dtype))
 
 
-def camera_to_world(x: np.ndarray, orientation, translation) -> np.ndarray:
-    """Inverse of :func:`world_to_camera`: ``X = q * X_cam + t``."""
-    q = np.broadcast_to(np.asarray(orientation, dtype=x.dtype), x.shape[:-1] + (4,))
-    return _qrot(q, x) + np.asarray(translation, dtype=x.dtype)
-
-
 def project_to_2d(x: torch.Tensor, camera: torch.Tensor) -> torch.Tensor:
     """Full Human3.6M projection with radial and tangential distortion (SPEC section 2).
 
@@ -134,8 +87,3 @@ def flip_camera(camera: torch.Tensor | np.ndarray) -> torch.Tensor | np.ndarray:
     out[..., 2] = -out[..., 2]
     out[..., 7] = -out[..., 7]
     return out
-
-
-def packaged_h36m_cameras() -> Path:
-    """Path of the public Human3.6M calibration carried inside the package."""
-    return Path(__file__).with_name("assets") / "h36m_cameras.json"

@@ -36,13 +36,3 @@ def flip_pose(pose: torch.Tensor | np.ndarray) -> torch.Tensor | np.ndarray:
     out = out.clone() if isinstance(out, torch.Tensor) else out.copy()
     out[..., 0] = -out[..., 0]
     return out
-
-
-def bone_lengths(pose: torch.Tensor | np.ndarray) -> torch.Tensor | np.ndarray:
-    """Length of each of the 16 bones: (..., 17, 3) -> (..., 16)."""
-    child = [c for c, _ in BONES]
-    parent = [p for _, p in BONES]
-    diff = pose[..., child, :] - pose[..., parent, :]
-    if isinstance(diff, torch.Tensor):
-        return torch.linalg.norm(diff, dim=-1)
-    return np.linalg.norm(diff, axis=-1)

@@ -14,8 +14,8 @@ from typing import Any
 
 import numpy as np
 
-from drpose.data.cameras import CAMERA_VECTOR_SIZE, normalize_screen_coordinates
-from drpose.data.skeleton import JOINT_NAMES, NUM_JOINTS
+from drpose.geometry.cameras import CAMERA_VECTOR_SIZE, normalize_screen_coordinates
+from drpose.geometry.skeleton import JOINT_NAMES, NUM_JOINTS
 
 COCO17_NAMES = (
     "nose", "left_eye", "right_eye", "left_ear", "right_ear", "left_shoulder", "right_shoulder",
@@ -75,7 +75,7 @@ class Intrinsics:
     center: tuple[float, float]
 
     def camera_vector(self, width: int, height: int) -> np.ndarray:
-        """The 9-value drpose camera vector (``drpose.data.cameras``) with no lens distortion."""
+        """The 9-value drpose camera vector (``drpose.geometry.cameras``) with no lens distortion."""
         f = np.asarray(self.focal_length, dtype=np.float64) / width * 2.0  # SPEC section 2: f * 2 / w
         c = normalize_screen_coordinates(np.asarray(self.center, dtype=np.float64), width, height)
         out = np.zeros(CAMERA_VECTOR_SIZE, dtype=np.float32)

@@ -7,7 +7,7 @@ from collections.abc import Callable
 import torch
 from torch import nn
 
-from drpose.data.skeleton import flip_pose
+from drpose.geometry.skeleton import flip_pose
 from drpose.metrics.losses import mpjpe_loss, weighted_mpjpe
 
 LOSSES: dict[str, Callable[[torch.Tensor, torch.Tensor], torch.Tensor]] = {

@@ -8,11 +8,11 @@ import lightning as L
 import torch
 from torchmetrics import MeanMetric
 
-from drpose.data.skeleton import flip_pose
 from drpose.diffusion.reduction import average
 from drpose.diffusion.refine import refine
 from drpose.diffusion.schedule import create_diffusion
-from drpose.evaluation import PoseEvaluator
+from drpose.evaluator import PoseEvaluator
+from drpose.geometry.skeleton import flip_pose
 from drpose.lit.common import LOSSES, build_optimizer, predict_dataset, predict_with_flip
 from drpose.lit.predictor_module import predictor_from_cfg
 from drpose.metrics.functional import mpjpe

@@ -17,7 +17,7 @@ PCK_JOINTS = tuple(j for j in range(17) if j not in PCK_EXCLUDED_JOINTS)
 AUC_THRESHOLDS_MM = tuple(float(t) for t in range(0, 155, 5))
 
 
-def _check_pair(fn: str, pred: torch.Tensor, target: torch.Tensor) -> None:
+def check_pair(fn: str, pred: torch.Tensor, target: torch.Tensor) -> None:
     if pred.shape != target.shape:
         raise ValueError(
             f"{fn}: pred and target must have the same shape (..., J, C), "
@@ -31,13 +31,13 @@ def _check_pair(fn: str, pred: torch.Tensor, target: torch.Tensor) -> None:
 
 def per_joint_error(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     """Euclidean distance per joint: (..., J, C) -> (..., J)."""
-    _check_pair("per_joint_error", pred, target)
+    check_pair("per_joint_error", pred, target)
     return torch.linalg.vector_norm(pred - target, dim=-1)
 
 
 def mpjpe(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     """Protocol #1, MPJPE: mean over joints of the Euclidean joint error, per pose: (..., J, C) -> (...)."""
-    _check_pair("mpjpe", pred, target)
+    check_pair("mpjpe", pred, target)
     return torch.linalg.vector_norm(pred - target, dim=-1).mean(dim=-1)
 
 
@@ -47,7 +47,7 @@ def procrustes_align(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     Least squares ``min_{s,R,t} sum_j ||s pred_j R + t - target_j||^2`` with ``det R = +1`` (Umeyama,
     row-vector form), batched, computed in float64 and returned in float64: (..., J, C) -> (..., J, C).
     """
-    _check_pair("procrustes_align", pred, target)
+    check_pair("procrustes_align", pred, target)
     y = pred.to(torch.float64)
     x = target.to(torch.float64)
     mu_y = y.mean(dim=-2, keepdim=True)  # (..., 1, C)
@@ -71,7 +71,7 @@ def procrustes_align(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
 
 def p_mpjpe(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     """Protocol #2, P-MPJPE: MPJPE after per-pose Procrustes alignment (scale, rotation, translation): (...)."""
-    _check_pair("p_mpjpe", pred, target)
+    check_pair("p_mpjpe", pred, target)
     aligned = procrustes_align(pred, target)  # (..., J, C) float64
     err = torch.linalg.vector_norm(aligned - target.to(torch.float64), dim=-1).mean(dim=-1)  # (...)
     return err.to(torch.promote_types(pred.dtype, target.dtype))
@@ -110,12 +110,12 @@ def auc_from_errors(errors: torch.Tensor, thresholds: Sequence[float] | torch.Te
 def pck(pred: torch.Tensor, target: torch.Tensor, threshold: float = 150.0,
         joints: Sequence[int] | None = None) -> torch.Tensor:
     """3DHP PCK (mm): share of ``joints`` (default: 14, no Hip/Spine/Neck) with error < threshold: (...)."""
-    _check_pair("pck", pred, target)
+    check_pair("pck", pred, target)
     return pck_from_errors(_select_joints("pck", per_joint_error(pred, target), joints), threshold)
 
 
 def auc(pred: torch.Tensor, target: torch.Tensor, thresholds: Sequence[float] | torch.Tensor | None = None,
         joints: Sequence[int] | None = None) -> torch.Tensor:
     """3DHP AUC (mm): mean PCK over thresholds 0, 5, ..., 150 on ``joints`` (default: the 14): (...)."""
-    _check_pair("auc", pred, target)
+    check_pair("auc", pred, target)
     return auc_from_errors(_select_joints("auc", per_joint_error(pred, target), joints), thresholds)

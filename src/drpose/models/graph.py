@@ -12,7 +12,7 @@ from collections.abc import Sequence
 import torch
 from torch import Tensor
 
-from drpose.data.skeleton import LEFT, PARENTS, RIGHT
+from drpose.geometry.skeleton import LEFT, PARENTS, RIGHT
 
 SPINE = 7  # centre of the ST-GCN spatial partitions (DC-GCT)
 

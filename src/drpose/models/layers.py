@@ -9,7 +9,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from drpose.data.skeleton import NUM_JOINTS
+from drpose.geometry.skeleton import NUM_JOINTS
 from drpose.models.dropout import Dropout
 
 

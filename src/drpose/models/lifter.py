@@ -8,7 +8,7 @@ from collections.abc import Callable
 import torch
 from torch import Tensor, nn
 
-from drpose.data.skeleton import NUM_JOINTS
+from drpose.geometry.skeleton import NUM_JOINTS
 from drpose.models.layers import check_chunk, check_pose_2d, run_in_chunks, zero_root
 
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from drpose.data.skeleton import NUM_JOINTS
+from drpose.geometry.skeleton import NUM_JOINTS
 from drpose.models.dropout import Dropout
 from drpose.models.layers import check_chunk, check_pose_2d, run_in_chunks
 from drpose.models.registry import register_predictor

@@ -11,7 +11,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from drpose.data.skeleton import NUM_JOINTS
+from drpose.geometry.skeleton import NUM_JOINTS
 from drpose.models.dropout import Dropout
 from drpose.models.graph import bone_adjacency, chebyshev_basis, graph_conv, mix_joints, sym_normalize
 from drpose.models.layers import (

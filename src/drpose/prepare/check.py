@@ -16,12 +16,11 @@ from pathlib import Path
 
 import numpy as np
 
-from drpose.data.cameras import load_cameras
-from drpose.data.skeleton import LEFT, NUM_JOINTS, RIGHT
+from drpose.geometry.calibration import load_cameras
+from drpose.geometry.skeleton import LEFT, NUM_JOINTS, RIGHT
 from drpose.prepare.h36m import SUBJECTS as H36M_SUBJECTS
-from drpose.prepare.mpi3dhp import SEQUENCES as TEST_3DHP_SEQUENCES
+from drpose.protocols import CMU_SUBJECTS, MPI3DHP_SEQUENCES
 
-CMU_SUBJECTS = ("CMU35", "CMU49", "CMU02-cc", "CMU05-cc", "CMU06-cc", "CMU01", "CMU11", "CMU01-cc")
 NUM_CAMERAS = 4
 FILES_3D = {"h36m": "data_3d_h36m.npz", "3dhp": "data_test_3dhp.npz", "cmu": "data_3d_cmu.npz"}
 LEVELS = ("OK", "NOTE", "MISSING", "ERROR")
@@ -227,7 +226,7 @@ def check_3dhp(folder: Path, report: Report, max_frame_diff: int) -> None:
         if not isinstance(sequences, dict):
             report.add("ERROR", f"{name}: 'data' is {type(sequences).__name__}, expected {{TS: dict}}")
             sequences = {}
-        missing = [ts for ts in TEST_3DHP_SEQUENCES if ts not in sequences]
+        missing = [ts for ts in MPI3DHP_SEQUENCES if ts not in sequences]
         if missing:
             report.add("MISSING", f"{name}: sequences {', '.join(missing)}")
         for ts, seq in sequences.items():

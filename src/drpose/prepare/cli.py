@@ -6,7 +6,7 @@ import argparse
 import importlib
 
 # Each module exposes ``add_parser(subparsers)`` that registers its sub-command with ``func=``.
-COMMANDS = ("drpose.prepare.h36m", "drpose.prepare.mpi3dhp", "drpose.prepare.check", "drpose.prepare.mocap")
+COMMANDS = ("drpose.prepare.h36m", "drpose.prepare.mpi3dhp", "drpose.prepare.check", "drpose.prepare.mocap_import")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -15,18 +15,12 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import torch
 
-from drpose.data.cameras import (
-    Camera,
-    image_coordinates,
-    load_cameras,
-    packaged_h36m_cameras,
-    project_to_2d,
-    world_to_camera,
-)
-from drpose.data.skeleton import H36M32_KEPT, LEFT, NUM_JOINTS, RIGHT
-from drpose.prepare.io import save_npz
+from drpose.geometry.calibration import load_cameras, packaged_h36m_cameras
+from drpose.geometry.cameras import Camera
+from drpose.geometry.projection import metadata_2d, project_to_pixels
+from drpose.geometry.skeleton import H36M32_KEPT
+from drpose.io import atomic_write_npz
 
 SUBJECTS = ("S1", "S5", "S6", "S7", "S8", "S9", "S11")
 # VideoPose3D's renames, for one naming across subjects.
@@ -110,19 +104,8 @@ def project_gt_2d(
         output[subject] = {}
         for action, positions in actions.items():
             world = positions[:, list(H36M32_KEPT)].astype(np.float64)  # (N, 17, 3) metres
-            views = []
-            for cam in cameras[subject]:
-                cam_frame = world_to_camera(world, cam.orientation, cam.translation)  # (N, 17, 3)
-                intrinsic = torch.from_numpy(cam.intrinsic_vector().astype(np.float64))
-                normalised = project_to_2d(torch.from_numpy(cam_frame), intrinsic).numpy()  # (N, 17, 2)
-                views.append(image_coordinates(normalised, cam.res_w, cam.res_h).astype(np.float32))
-            output[subject][action] = views
+            output[subject][action] = list(project_to_pixels(world, cameras[subject]))  # cams x (N, 17, 2)
     return output
-
-
-def gt_2d_metadata() -> dict:
-    """``metadata`` of a VideoPose3D 2D file for the 17-joint layout."""
-    return {"layout_name": "h36m", "num_joints": NUM_JOINTS, "keypoints_symmetry": [list(LEFT), list(RIGHT)]}
 
 
 def run(args: argparse.Namespace) -> int:
@@ -130,17 +113,17 @@ def run(args: argparse.Namespace) -> int:
     try:
         positions = convert_3d(args.source, tuple(args.subjects), args.keep_s11_directions)
         output = Path(args.output)
-        path_3d = save_npz(output / "data_3d_h36m.npz", positions_3d=positions)
+        path_3d = atomic_write_npz(output / "data_3d_h36m.npz", {"positions_3d": positions}, compressed=True)
         counts = ", ".join(f"{s} {len(a)}" for s, a in positions.items())
         print(f"wrote {path_3d} (actions per subject: {counts})")
         policy = "kept" if args.keep_s11_directions else "skipped (corrupt video, as VideoPose3D)"
         print(f"S11 Directions: {policy}")
         if args.gt_2d:
             cameras = load_cameras(args.cameras)
-            path_2d = save_npz(
+            path_2d = atomic_write_npz(
                 output / "data_2d_h36m_gt.npz",
-                positions_2d=project_gt_2d(positions, cameras),
-                metadata=gt_2d_metadata(),
+                {"positions_2d": project_gt_2d(positions, cameras), "metadata": metadata_2d()},
+                compressed=True,
             )
             print(f"wrote {path_2d} (cameras: {args.cameras})")
     except (FileNotFoundError, KeyError, ValueError) as err:

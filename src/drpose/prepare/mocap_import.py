@@ -13,7 +13,6 @@ linearly, then the skeleton is posed, so bones keep their lengths exactly.
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import sys
 from dataclasses import dataclass
@@ -23,14 +22,14 @@ from typing import Protocol
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from drpose.data.skeleton import JOINT_NAMES, PARENTS
+from drpose.geometry.axes import AXES_NOTE, LENGTH_UNITS_MM, y_up_to_z_up
+from drpose.geometry.skeleton import JOINT_NAMES, PARENTS
+from drpose.io import atomic_write_npz, file_digest
+from drpose.locations import conf_dir
 from drpose.prepare.asf_amc import read_amc, read_asf
 from drpose.prepare.bvh import read_bvh
-from drpose.prepare.io import save_npz
 
 FORMATS = ("asf_amc", "bvh")
-LENGTH_UNITS_MM = {"mm": 1.0, "cm": 10.0, "m": 1000.0, "in": 25.4, "inch": 25.4}
-AXES_NOTE = "right-handed, z up; y-up sources rotated +90 deg about x: (x, y, z) -> (x, -z, y)"
 RESAMPLING_NOTE = "slerp of local joint rotations, linear root translation, then forward kinematics"
 
 
@@ -108,7 +107,7 @@ def load_config(path: str | Path) -> MocapConfig:
 def default_config_path(fmt: str) -> Path:
     """The CMU mapping shipped in the repository's ``conf/mocap`` folder."""
     name = {"asf_amc": "cmu_asf.yaml", "bvh": "cmu_bvh.yaml"}[fmt]
-    return Path(__file__).resolve().parents[3] / "conf" / "mocap" / name
+    return conf_dir() / "mocap" / name
 
 
 def slerp(q0: np.ndarray, q1: np.ndarray, w: np.ndarray) -> np.ndarray:
@@ -159,11 +158,6 @@ def map_joints(points: np.ndarray, point_names: list[str], config: MocapConfig) 
     return np.stack(out, axis=1)  # (F, 17, 3)
 
 
-def y_up_to_z_up(x: np.ndarray) -> np.ndarray:
-    """(x, y, z) -> (x, -z, y): +90 degrees about x, so the source's y (up) becomes z (CMU README)."""
-    return np.stack([x[..., 0], -x[..., 2], x[..., 1]], axis=-1)
-
-
 def to_h36m(motion: Kinematic, config: MocapConfig, mm_per_unit: float, source_fps: float,
             target_fps: float | None) -> np.ndarray:
     """One parsed clip -> float32 (F, 17, 3) millimetres, z up, at ``target_fps`` (None: source rate)."""
@@ -190,10 +184,6 @@ def parse_units(text: str) -> float:
     if value <= 0:
         raise argparse.ArgumentTypeError(f"mm per unit must be positive, found {value}")
     return value
-
-
-def _sha256(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
 def import_files(args: argparse.Namespace) -> tuple[str, dict[str, np.ndarray], dict[str, dict]]:
@@ -245,7 +235,7 @@ def import_files(args: argparse.Namespace) -> tuple[str, dict[str, np.ndarray], 
         info[action] = {
             "format": fmt, "source_fps": source_fps, "source_frames": len(motion),
             "frames": int(len(clips[action])), "mm_per_source_unit": mm_per_unit, "config": config.path.name,
-            "sources": [{"file": s.name, "sha256": _sha256(s)} for s in sources],
+            "sources": [{"file": s.name, "sha256": file_digest(s)} for s in sources],
         }
     return subject, clips, info
 
@@ -283,7 +273,7 @@ def run(args: argparse.Namespace) -> int:
         "axes": AXES_NOTE, "fps": fps, "resampling": RESAMPLING_NOTE if fps else "none (source rate kept)",
         "clips": clip_info,
     }
-    path = save_npz(output, positions_3d=positions, metadata=json.dumps(metadata))
+    path = atomic_write_npz(output, {"positions_3d": positions, "metadata": json.dumps(metadata)}, compressed=True)
     summary = ", ".join(f"{a} {len(c)} frames" for a, c in clips.items())
     print(f"wrote {path}: subject {subject}: {summary}")
     return 0

@@ -21,13 +21,9 @@ from pathlib import Path
 
 import numpy as np
 
-from drpose.prepare.io import save_npz
+from drpose.io import atomic_write_npz
+from drpose.protocols import MPI3DHP_JOINTS, MPI3DHP_SEQUENCES
 
-SEQUENCES = ("TS1", "TS2", "TS3", "TS4", "TS5", "TS6")
-JOINTS_3DHP = (
-    "head_top", "neck", "r_shoulder", "r_elbow", "r_wrist", "l_shoulder", "l_elbow", "l_wrist",
-    "r_hip", "r_knee", "r_ankle", "l_hip", "l_knee", "l_ankle", "pelvis", "spine", "head",
-)
 RESOLUTION = {"TS1": (2048, 2048), "TS2": (2048, 2048), "TS3": (2048, 2048), "TS4": (2048, 2048),
               "TS5": (1920, 1080), "TS6": (1920, 1080)}  # (width, height) px, SPEC section 3
 ANNOTATIONS_3D = ("annot3", "univ_annot3")
@@ -75,7 +71,7 @@ def read_annotations(path: str | Path, annotation_3d: str = "annot3") -> dict[st
 
 
 def convert_test_set(
-    source: str | Path, sequences: tuple[str, ...] = SEQUENCES, annotation_3d: str = "annot3"
+    source: str | Path, sequences: tuple[str, ...] = MPI3DHP_SEQUENCES, annotation_3d: str = "annot3"
 ) -> dict[str, dict[str, np.ndarray]]:
     """Every ``<source>/TS*/annot_data.mat`` -> {TS: {valid, data_3d, data_2d}}."""
     source = Path(source)
@@ -100,10 +96,11 @@ def run(args: argparse.Namespace) -> int:
     metadata = {
         "data_3d_source": args.annotation_3d,
         "units": {"data_3d": "mm", "data_2d": "px"},
-        "joints": list(JOINTS_3DHP),
+        "joints": list(MPI3DHP_JOINTS),
         "resolution": {ts: list(RESOLUTION[ts]) for ts in data if ts in RESOLUTION},
     }
-    path = save_npz(Path(args.output) / "data_test_3dhp.npz", data=data, metadata=json.dumps(metadata))
+    path = atomic_write_npz(Path(args.output) / "data_test_3dhp.npz", {"data": data, "metadata": json.dumps(metadata)},
+                            compressed=True)
     summary = ", ".join(f"{ts} {int(d['valid'].sum())}/{len(d['valid'])} valid" for ts, d in data.items())
     print(f"wrote {path} (3D from {args.annotation_3d}; {summary})")
     return 0
@@ -115,7 +112,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                               description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--source", required=True, help="the mpi_inf_3dhp_test_set folder (holding TS1..TS6)")
     p.add_argument("--output", required=True, help="folder for data_test_3dhp.npz")
-    p.add_argument("--sequences", nargs="+", default=list(SEQUENCES), help="test sequences to convert")
+    p.add_argument("--sequences", nargs="+", default=list(MPI3DHP_SEQUENCES), help="test sequences to convert")
     p.add_argument("--annotation-3d", choices=ANNOTATIONS_3D, default="annot3",
                    help="3D annotation for data_3d (SPEC: annot3; some public files use univ_annot3)")
     p.set_defaults(func=run)

@@ -1,0 +1,55 @@
+"""The layering of the package (docs/architecture.md), read from the source with ``ast`` so it cannot regress:
+geometry/ is the ground floor and imports no other drpose package; the models, the diffusion code, inference,
+the preparation tools and the figures use geometry, never the readers and DataModules of drpose.data."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+SRC = Path(__file__).resolve().parents[1] / "src" / "drpose"
+NEVER_DATA = ("models", "diffusion", "inference", "prepare", "vis")
+
+
+def drpose_imports(path: Path) -> set[str]:
+    """Every drpose module ``path`` imports, at the top or inside a function."""
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
+        if isinstance(node, ast.Import):
+            found |= {a.name for a in node.names if a.name.split(".")[0] == "drpose"}
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and (node.module or "").split(".")[0] == "drpose":
+            found |= {node.module} | {f"{node.module}.{a.name}" for a in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.level > 0:
+            raise AssertionError(f"{path}: relative import (drpose uses absolute imports only)")
+    return found
+
+
+def modules(part: str) -> list[Path]:
+    where = SRC / part
+    return sorted(where.rglob("*.py")) if where.is_dir() else [where.with_suffix(".py")]
+
+
+def test_drpose_imports_sees_top_level_and_function_imports(tmp_path: Path) -> None:
+    f = tmp_path / "m.py"
+    f.write_text("import drpose.data\nfrom drpose.geometry import skeleton\ndef g():\n    from drpose.io import digest\n")
+    assert drpose_imports(f) == {"drpose.data", "drpose.geometry", "drpose.geometry.skeleton", "drpose.io",
+                                 "drpose.io.digest"}
+
+
+def test_geometry_imports_no_other_drpose_package() -> None:
+    files = modules("geometry")
+    assert len(files) >= 5
+    bad = {str(f.relative_to(SRC)): sorted(m for m in drpose_imports(f) if not m.startswith("drpose.geometry"))
+           for f in files}
+    assert {k: v for k, v in bad.items() if v} == {}
+
+
+@pytest.mark.parametrize("part", NEVER_DATA)
+def test_lower_layers_never_import_drpose_data(part: str) -> None:
+    files = modules(part)
+    assert files and all(f.is_file() for f in files)
+    bad = {str(f.relative_to(SRC)): sorted(m for m in drpose_imports(f) if m == "drpose.data" or m.startswith("drpose.data."))
+           for f in files}
+    assert {k: v for k, v in bad.items() if v} == {}
