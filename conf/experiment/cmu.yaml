@@ -2,7 +2,9 @@
 # The real-motion benchmark (docs/results.md): CMU mocap, DC-GCT + SGCT + PRM, selected on the
 # validation clips of the training subjects; protocol = data.keypoints (detector | gt), one model each:
 #   python train.py experiment=cmu data.keypoints=detector
-# Every 4th training frame (as the reference run of the public code), full-rate test set.
+# Every 4th training frame (as the reference run of the public code), full-rate test set. 14 + 14 epochs
+# fill the public code's ~36 min training budget on 2 CPU cores (docs/results.md, "Time"); the epoch of
+# each stage is selected on the validation clips.
 defaults:
   - override /data: cmu
   - override /predictor: dcgct
@@ -15,8 +17,8 @@ data:
   test_stride: 1
 stages:
   predictor:
-    max_epochs: 6
+    max_epochs: 14
   refiner:
-    max_epochs: 6
+    max_epochs: 14
 eval:
   figures: 6
