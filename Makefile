@@ -4,7 +4,7 @@ TORCH   ?= torch==2.13.0
 CKPT    ?=
 PYTEST  := $(PY) -m pytest
 
-.PHONY: install test test-slow test-all train eval bench table5 reproduce-cmu clean
+.PHONY: install install-detector test test-slow test-all train eval bench table5 reproduce-cmu clean
 
 install:
 	python3 -m venv .venv
@@ -12,6 +12,17 @@ install:
 	# CPU build of torch from this machine's disk; with a GPU, install your own torch into .venv first
 	$(PY) -c "import torch" 2>/dev/null || $(PY) -m pip install -q "$(TORCH)"
 	$(PY) -m pip install -q -e ".[test]"
+
+# The 2D detector for predict.py on images and videos (README "Your own photo or video"): MediaPipe
+# BlazePose in its own environment, because mediapipe 0.10.14 needs NumPy 1.x and protobuf < 5.
+# predict.py looks for .venv-detector/; another DETECTOR_VENV needs detector.python=$(DETECTOR_VENV)/bin/python.
+DETECTOR_VENV ?= .venv-detector
+install-detector:
+	test -x $(DETECTOR_VENV)/bin/python || python3 -m venv $(DETECTOR_VENV)
+	$(DETECTOR_VENV)/bin/python -m pip install -q --upgrade pip
+	$(DETECTOR_VENV)/bin/python -m pip install -q -r scripts/detector-requirements.txt
+	$(DETECTOR_VENV)/bin/python -m pip install -q --no-deps mediapipe==0.10.14
+	$(DETECTOR_VENV)/bin/python -c "import mediapipe as mp, cv2; mp.solutions.pose.Pose(model_complexity=1).close(); print('detector ready: mediapipe', mp.__version__, 'opencv', cv2.__version__)"
 
 # pytest exits 5 when it collected no test: for `test` that is a broken set-up (fail loudly); for
 # `test-slow` it only means there is no slow test on this checkout.

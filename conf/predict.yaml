@@ -1,4 +1,5 @@
-# python predict.py input=<keypoints .json|.npy|.npz> ckpt_path=<refiner.ckpt> [sampler.H=..] [output=..]
+# python predict.py input=<photo | video | folder of images | keypoints .json|.npy|.npz> ckpt_path=<refiner.ckpt>
+#   [sampler.H=..] [output=..]   (photos and videos need `make install-detector`; docs/keypoints.md)
 defaults:
   - _self_
   - sampler: default
@@ -10,9 +11,15 @@ ckpt_path: ???
 input: ???
 # Written into the run folder unless an absolute path is given.
 output: prediction.npz
-layout: auto          # auto | coco17 | h36m17 (see docs/keypoints.md)
-width: null           # image size in pixels, when the file does not say
+layout: auto          # keypoint files: auto | coco17 | h36m17 (see docs/keypoints.md)
+width: null           # keypoint files: image size in pixels, when the file does not say
 height: null
+# Photos and videos: BlazePose finds one person per frame (docs/keypoints.md, "Photos and videos"). To
+# choose among several, give a pixel box [x0, y0, x1, y1] around them: the detector only looks inside it.
+person_box: null
+detector:
+  python: null        # the detector environment's python; null = .venv-detector/bin/python (make install-detector)
+overlay: true         # photos and videos: the frame with its 2D keypoints beside the 3D pose (PNG / MP4)
 # Pinhole intrinsics in pixels when known (else the file's, else a Human3.6M-like default: f = 1.15 w,
 # centre = image centre). Only used to place the root for the aggregate (JPMA) reduction.
 focal_length: null    # [fx, fy]
@@ -21,6 +28,8 @@ conf_threshold: 0.3   # joints below this confidence are filled from neighbourin
 max_missing_share: 0.5
 reduction: aggregate  # aggregate (JPMA with the estimated root) | average
 device: cpu
+batch_size: 256       # frames per model pass
+progress: true        # progress bars over frames (detector, lifting, overlay)
 figure: true          # a Figure-5-style plot of the middle valid frame
 animate: false        # a GIF of the refined sequence
-fps: 25
+fps: 25               # GIF frame rate when the input has none (a video's own rate is used otherwise)

@@ -65,3 +65,13 @@ TINY = (
     "sampler.H=2", "sampler.K=2", "logger=none", "eval.figures=1",
     "trainer.enable_progress_bar=false",
 )
+
+
+@pytest.fixture(scope="session")
+def tiny_refiner_ckpt(tmp_path_factory) -> Path:
+    """A refiner.ckpt trained by the TINY configuration (MLP predictor, shallow SGCT), once per session."""
+    from drpose.train import train
+
+    tmp = tmp_path_factory.mktemp("tiny_refiner")
+    cfg = compose("train", tmp, [*TINY, "predictor=mlp", "refiner=sgct", "refiner.num_layers=2"])
+    return Path(train(cfg)["checkpoint"])

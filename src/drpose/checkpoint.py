@@ -8,6 +8,7 @@ from typing import Any
 import torch
 from lightning.pytorch.plugins.io import TorchCheckpointIO
 
+from drpose.errors import UserError
 from drpose.io import atomic_write
 
 
@@ -24,7 +25,7 @@ def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") 
     try:
         return torch.load(path, map_location=map_location, weights_only=True)
     except Exception as err:  # noqa: BLE001 - re-raised with the file named
-        raise ValueError(f"cannot read checkpoint {path} safely (weights_only=True): {err}") from err
+        raise UserError(f"cannot read checkpoint {path} safely (weights_only=True): {err}") from err
 
 
 class AtomicCheckpointIO(TorchCheckpointIO):

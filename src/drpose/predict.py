@@ -1,15 +1,24 @@
-"""``python predict.py input=<keypoints> ckpt_path=...``: 3D poses (and hypotheses) for a user's 2D keypoints.
+"""``python predict.py input=<photo | video | folder of images | keypoint file> ckpt_path=...``: 3D poses.
 
-Output ``.npz`` (camera frame, millimetres, root-relative, Human3.6M-17 order in ``joint_names``):
-``pose_3d`` (N, 17, 3) the refined pose, ``initial`` (N, 17, 3) the predictor's, ``hypotheses`` (N, H, 17, 3),
-``spread`` (N, 17) mean distance of the hypotheses from their mean per joint (mm; 0 for H = 1),
-``root`` (N, 3) the estimated camera-frame root (mm), ``valid`` (N,) and ``missing`` (N, 17) from the
-missing-keypoint policy (docs/keypoints.md): invalid frames are still predicted, but flagged.
+Photos, videos and folders of images go through the 2D detector (BlazePose, :mod:`drpose.inference.detector`;
+``make install-detector``); keypoint files (``.json``/``.npy``/``.npz``, docs/keypoints.md) are read as they
+are. Output ``.npz`` (camera frame, millimetres, root-relative, Human3.6M-17 order in ``joint_names``), one
+entry per input frame: ``pose_3d`` (N, 17, 3) the refined pose, ``initial`` (N, 17, 3) the predictor's,
+``hypotheses`` (N, H, 17, 3), ``spread`` (N, 17) mean distance of the hypotheses from their mean per joint
+(mm; 0 for H = 1), ``root`` (N, 3) the estimated camera-frame root (mm), ``valid`` (N,) and ``missing``
+(N, 17) from the missing-keypoint policy (docs/keypoints.md): invalid frames (no person found, too many
+missing joints) are still predicted, but flagged. ``keypoints_2d`` (N, 17, 2) pixels and ``scores`` (N, 17)
+are the 2D input in H36M-17 order before filling, ``image_size`` (N, 2) width and height, ``fps`` () the
+video's frame rate (NaN when the input has none). Detector input adds ``detected`` (N,) and BlazePose's own
+``landmarks_33`` (N, 33, 2) and ``scores_33`` (N, 33).
 """
 
 from __future__ import annotations
 
 import logging
+import math
+import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -20,7 +29,11 @@ from omegaconf import DictConfig, OmegaConf
 
 import drpose.config  # noqa: F401  (registers resolvers)
 from drpose.diffusion.reduction import aggregate_jpma, average
+from drpose.errors import UserError, reports_user_errors
+from drpose.eval import resolve_checkpoint
 from drpose.geometry.skeleton import JOINT_NAMES
+from drpose.inference.blazepose import blazepose33_to_h36m17
+from drpose.inference.detector import Detections, detect, is_keypoint_file
 from drpose.inference.keypoints import Intrinsics, fill_missing, load_keypoints, normalize_for_model
 from drpose.inference.root import estimate_root
 from drpose.io import atomic_write_npz
@@ -32,47 +45,147 @@ log = logging.getLogger("drpose")
 DEFAULT_FOCAL_PER_WIDTH = 1.15
 
 
-def camera_for(kp, cfg: DictConfig) -> np.ndarray:
-    """The user's camera vector: config, else the file's intrinsics, else the documented default."""
-    if cfg.focal_length is not None:
-        intr = Intrinsics(tuple(cfg.focal_length), tuple(cfg.center or (kp.width / 2, kp.height / 2)))
-    elif kp.intrinsics is not None:
-        intr = kp.intrinsics
-    else:
-        f = DEFAULT_FOCAL_PER_WIDTH * kp.width
-        intr = Intrinsics((f, f), (kp.width / 2, kp.height / 2))
-        log.warning("no camera intrinsics given: assuming f = %.0f px (1.15 x width), centre at the image centre", f)
-    return intr.camera_vector(kp.width, kp.height)
+@dataclass
+class Inputs2D:
+    """One person's 2D keypoints per input frame, H36M-17 order, pixels (missing: conf 0 and xy 0)."""
+
+    xy: np.ndarray  # (N, 17, 2)
+    conf: np.ndarray  # (N, 17)
+    sizes: np.ndarray  # (N, 2) width, height
+    frame_ids: list[str]
+    fps: float  # NaN when the input has no frame rate
+    intrinsics: Intrinsics | None = None
+    detections: Detections | None = None
 
 
-def predict(cfg: DictConfig) -> dict[str, np.ndarray]:
-    module, _ = load_drpose(cfg.ckpt_path)
+def read_inputs(cfg: DictConfig) -> Inputs2D:
+    """A keypoint file through the readers, anything else (photo, video, folder) through the detector."""
+    if is_keypoint_file(cfg.input):
+        try:
+            kp = load_keypoints(cfg.input, layout=cfg.layout, width=cfg.width, height=cfg.height)
+        except ValueError as err:  # every ValueError of the readers describes the user's file
+            raise UserError(str(err)) from err
+        sizes = np.tile([kp.width, kp.height], (len(kp), 1))
+        ids = [str(f) for f in kp.frame_ids] or [str(i) for i in range(len(kp))]
+        return Inputs2D(kp.xy, kp.conf, sizes, ids, math.nan, intrinsics=kp.intrinsics)
+    for key in ("width", "height"):
+        if cfg[key] is not None:
+            raise UserError(f"{key}={cfg[key]} is for keypoint files; {cfg.input} gives its own image size")
+    box = list(cfg.person_box) if cfg.person_box is not None else None
+    det = detect(cfg.input, python=cfg.detector.python, box=box, progress=cfg.progress)
+    xy, conf = blazepose33_to_h36m17(det.landmarks, det.visibility)
+    absent = ~np.isfinite(xy).all(axis=-1)  # (N, 17) frames without a person
+    xy[absent], conf[absent] = 0.0, 0.0
+    return Inputs2D(xy, conf, det.sizes, det.frame_ids, det.fps, detections=det)
+
+
+def camera_vectors(inp: Inputs2D, cfg: DictConfig) -> np.ndarray:
+    """(N, 9) camera vectors: the config's intrinsics, else the file's, else the documented default."""
+    out = np.zeros((len(inp.xy), 9), dtype=np.float32)
+    warned = False
+    for w, h in np.unique(inp.sizes, axis=0):
+        rows = (inp.sizes == (w, h)).all(axis=1)
+        if cfg.focal_length is not None:
+            intr = Intrinsics(tuple(cfg.focal_length), tuple(cfg.center or (w / 2, h / 2)))
+        elif inp.intrinsics is not None:
+            intr = inp.intrinsics
+        else:
+            f = DEFAULT_FOCAL_PER_WIDTH * w
+            intr = Intrinsics((f, f), (w / 2, h / 2))
+            if not warned:
+                log.warning("no camera intrinsics given: assuming f = 1.15 x image width, centre at the image centre")
+                warned = True
+        out[rows] = intr.camera_vector(int(w), int(h))
+    return out
+
+
+def normalized(xy: np.ndarray, sizes: np.ndarray) -> np.ndarray:
+    """Pixels (N, 17, 2) to model units, each frame with its own image size."""
+    out = np.zeros(xy.shape, dtype=np.float32)
+    for w, h in np.unique(sizes, axis=0):
+        rows = (sizes == (w, h)).all(axis=1)
+        out[rows] = normalize_for_model(xy[rows], int(w), int(h))
+    return out
+
+
+def lift(module: Any, x: torch.Tensor, camera: torch.Tensor, weights: torch.Tensor, cfg: DictConfig,
+         seconds: dict[str, float]) -> dict[str, torch.Tensor]:
+    """Predictor, root and refiner over ``cfg.batch_size`` frames at a time (a progress bar over frames)."""
+    from tqdm import tqdm
+
+    sampler = OmegaConf.to_container(cfg.sampler, resolve=True)
+    parts: dict[str, list[torch.Tensor]] = {"initial": [], "root": [], "hyps": [], "refined": []}
+    bar = tqdm(total=len(x), desc="lifting", unit="frame", disable=not cfg.progress)
+    for s in range(0, len(x), cfg.batch_size):
+        sl = slice(s, s + cfg.batch_size)
+        start = time.perf_counter()
+        initial, y_bar, y_bar_flipped = module.conditioning(x[sl])  # (B, 17, 3) metres each
+        root = estimate_root(initial, x[sl], camera[sl], weights[sl])  # (B, 3)
+        seconds["lifter"] += time.perf_counter() - start
+        start = time.perf_counter()
+        if module.refiner is None:
+            hyps = initial[:, None]
+        else:  # global frame indices: the sampler's noise does not depend on the batching
+            batch = {"pose_2d": x[sl], "index": torch.arange(s, s + len(initial), device=x.device), "root": root,
+                     "camera": camera[sl]}
+            hyps, _ = module.hypotheses(batch, y_bar, y_bar_flipped, **sampler)
+        refined = aggregate_jpma(hyps, x[sl], root, camera[sl]) if cfg.reduction == "aggregate" else average(hyps)
+        seconds["refiner"] += time.perf_counter() - start
+        for k, v in zip(parts, (initial, root, hyps, refined)):
+            parts[k].append(v)
+        bar.update(len(initial))
+    bar.close()
+    return {k: torch.cat(v) for k, v in parts.items()}
+
+
+def predict(cfg: DictConfig) -> tuple[dict[str, np.ndarray], dict[str, float]]:
+    """The output arrays (module docstring) and the seconds spent per stage."""
+    ckpt = resolve_checkpoint(cfg.ckpt_path)  # a wrong path fails before the detector runs
+    inp = read_inputs(cfg)
+    module, _ = load_drpose(ckpt)
     module = module.to(cfg.device)
-    kp = load_keypoints(cfg.input, layout=cfg.layout, width=cfg.width, height=cfg.height)
-    filled = fill_missing(kp.xy, kp.conf, threshold=cfg.conf_threshold, max_missing_share=cfg.max_missing_share)
-    n = len(kp)
+    filled = fill_missing(inp.xy, inp.conf, threshold=cfg.conf_threshold, max_missing_share=cfg.max_missing_share)
+    n = len(inp.xy)
     if (~filled.valid).any():
-        log.warning("%d of %d frames have too many missing joints: predicted but flagged valid=False", (~filled.valid).sum(), n)
+        log.warning("%d of %d frames have no person or too many missing joints: predicted but flagged valid=False",
+                    (~filled.valid).sum(), n)
     dev = torch.device(cfg.device)
-    x = torch.as_tensor(normalize_for_model(filled.xy, kp.width, kp.height), device=dev)  # (N, 17, 2)
-    camera = torch.as_tensor(camera_for(kp, cfg), device=dev).expand(n, -1)  # (N, 9)
-    weights = torch.as_tensor(~filled.missing, dtype=torch.float32, device=dev)
-    initial = module.initial(x)  # (N, 17, 3) metres
-    root = estimate_root(initial, x, camera, weights)  # (N, 3)
-    batch = {"pose_2d": x, "index": torch.arange(n, device=dev), "root": root, "camera": camera}
-    if module.refiner is None:
-        hyps = initial[:, None]
-    else:
-        hyps, _ = module.hypotheses(batch, initial, **OmegaConf.to_container(cfg.sampler, resolve=True))
-    refined = aggregate_jpma(hyps, x, root, camera) if cfg.reduction == "aggregate" else average(hyps)
+    x = torch.as_tensor(normalized(filled.xy, inp.sizes), device=dev)  # (N, 17, 2)
+    camera = torch.as_tensor(camera_vectors(inp, cfg), device=dev)  # (N, 9)
+    w = ~filled.missing
+    w[~w.any(axis=1)] = True  # no joint of its own: the root follows the filled (interpolated) keypoints
+    weights = torch.as_tensor(w, dtype=torch.float32, device=dev)
+    seconds = {"detector": inp.detections.detect_seconds if inp.detections else math.nan, "lifter": 0.0, "refiner": 0.0}
+    with torch.no_grad():
+        res = lift(module, x, camera, weights, cfg, seconds)
+    hyps = res["hyps"]
     spread = (hyps - hyps.mean(1, keepdim=True)).norm(dim=-1).mean(1)  # (N, 17)
     mm = lambda t: (t.detach().cpu().double() * 1000.0).numpy().astype(np.float32)  # noqa: E731
-    return {
-        "pose_3d": mm(refined), "initial": mm(initial), "hypotheses": mm(hyps), "spread": mm(spread),
-        "root": mm(root), "valid": filled.valid, "missing": filled.missing,
-        "joint_names": np.array(JOINT_NAMES), "frame_ids": np.array([str(f) for f in kp.frame_ids] or np.arange(n).astype(str)),
+    out = {
+        "pose_3d": mm(res["refined"]), "initial": mm(res["initial"]), "hypotheses": mm(hyps), "spread": mm(spread),
+        "root": mm(res["root"]), "valid": filled.valid, "missing": filled.missing,
+        "joint_names": np.array(JOINT_NAMES), "frame_ids": np.array(inp.frame_ids),
         "reduction": np.array(cfg.reduction if module.refiner is not None else "initial"),
+        "keypoints_2d": inp.xy.astype(np.float32), "scores": inp.conf.astype(np.float32),
+        "image_size": inp.sizes.astype(np.int64), "fps": np.float64(inp.fps),
     }
+    if inp.detections is not None:
+        det = inp.detections
+        out |= {"detected": det.detected, "landmarks_33": det.landmarks.astype(np.float32),
+                "scores_33": det.visibility.astype(np.float32)}
+    return out, seconds
+
+
+def report(out: dict[str, np.ndarray], seconds: dict[str, float]) -> str:
+    """One line: the detection share and the frames/s of each stage."""
+    n = len(out["pose_3d"])
+    rate = lambda s: f"{n / s:.1f} frames/s" if s > 0 else "n/a"  # noqa: E731
+    parts = []
+    if "detected" in out:
+        k = int(out["detected"].sum())
+        parts.append(f"person found in {k} of {n} frames ({k / n:.1%}); detector {rate(seconds['detector'])}")
+    parts.append(f"lifter {rate(seconds['lifter'])}; refiner {rate(seconds['refiner'])}")
+    return "; ".join(parts)
 
 
 def write_outputs(out: dict[str, np.ndarray], cfg: DictConfig, run_dir: Path) -> Path:
@@ -88,15 +201,23 @@ def write_outputs(out: dict[str, np.ndarray], cfg: DictConfig, run_dir: Path) ->
                           hypotheses=out["hypotheses"][i] / 1000, title=f"frame {out['frame_ids'][i]}",
                           path=path.with_suffix(".png"))
     if cfg.animate:
-        vis.animate_poses(out["pose_3d"] / 1000, path.with_suffix(".gif"), fps=cfg.fps)
+        fps = float(out["fps"]) if np.isfinite(out["fps"]) else cfg.fps
+        vis.animate_poses(out["pose_3d"] / 1000, path.with_suffix(".gif"), fps=fps)
+    if cfg.overlay and "detected" in out:
+        from drpose.inference.overlays import write_overlay
+
+        made = write_overlay(out, cfg, path)
+        log.info("overlay: %s", made)
     return path
 
 
 @hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="predict")
+@reports_user_errors
 def main(cfg: DictConfig) -> Any:
-    out = predict(cfg)
+    out, seconds = predict(cfg)
     path = write_outputs(out, cfg, Path(cfg.paths.output_dir))
     log.info("wrote %s (%d frames, %d hypotheses)", path, len(out["pose_3d"]), out["hypotheses"].shape[1])
+    log.info(report(out, seconds))
     return str(path)
 
 

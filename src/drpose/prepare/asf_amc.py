@@ -24,12 +24,14 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from drpose.errors import UserError
+
 INCH_MM = 25.4
 ROTATION_DOF = ("rx", "ry", "rz")
 ROOT_CHANNELS = ("TX", "TY", "TZ", "RX", "RY", "RZ")
 
 
-class AsfAmcError(ValueError):
+class AsfAmcError(UserError):
     """An ASF or AMC file that does not follow the format; the message names the file and line."""
 
 

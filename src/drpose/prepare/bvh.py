@@ -20,11 +20,13 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from drpose.errors import UserError
+
 POSITION_CHANNELS = {"Xposition": 0, "Yposition": 1, "Zposition": 2}
 ROTATION_CHANNELS = {"Xrotation": "X", "Yrotation": "Y", "Zrotation": "Z"}
 
 
-class BvhError(ValueError):
+class BvhError(UserError):
     """A BVH file that does not follow the format; the message names the file and line."""
 
 

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import importlib
 
+from drpose.errors import reports_user_errors
+
 # Each module exposes ``add_parser(subparsers)`` that registers its sub-command with ``func=``.
 COMMANDS = ("drpose.prepare.h36m", "drpose.prepare.mpi3dhp", "drpose.prepare.check", "drpose.prepare.mocap_import")
 
@@ -17,6 +19,7 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+@reports_user_errors
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     return int(args.func(args) or 0)

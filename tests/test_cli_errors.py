@@ -1,0 +1,156 @@
+"""A user mistake prints one ``error:`` line (the file and what to do) and exits 2; a bug keeps its traceback.
+
+Most cases call the Hydra entry points in this process (``sys.argv`` set as a shell would); two run real
+subprocesses to check the whole path, Hydra's own exception handling included.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from drpose.errors import USER_ERROR_EXIT, UserError, reports_user_errors
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def one_error_line(stderr: str, *fragments: str) -> str:
+    lines = stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: "), stderr
+    for fragment in fragments:
+        assert fragment in lines[0], lines[0]
+    return lines[0]
+
+
+def run_entry(module: str, tmp_path: Path, monkeypatch, capsys, *overrides: str) -> str:
+    """``python <module>.py overrides...`` in this process; the stderr of a user error (exit code 2)."""
+    import importlib
+
+    main = importlib.import_module(f"drpose.{module}").main
+    monkeypatch.setattr(sys, "argv", [f"{module}.py", *overrides, f"hydra.run.dir={tmp_path / 'run'}"])
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exit_info:
+        main()
+    err = capsys.readouterr().err
+    assert exit_info.value.code == USER_ERROR_EXIT, err
+    assert "Traceback" not in err
+    return err
+
+
+@pytest.fixture
+def fake_ckpt(tmp_path) -> Path:
+    """A file at the checkpoint path: input errors come before the model is read."""
+    path = tmp_path / "model.ckpt"
+    path.write_bytes(b"not a checkpoint")
+    return path
+
+
+def test_predict_keypoint_file_mistakes(tmp_path, monkeypatch, capsys, fake_ckpt):
+    def predict(*overrides):
+        return run_entry("predict", tmp_path, monkeypatch, capsys, f"ckpt_path={fake_ckpt}", *overrides)
+
+    missing = tmp_path / "nowhere.json"
+    one_error_line(predict(f"input={missing}"), str(missing))
+    no_size = tmp_path / "kp.json"
+    no_size.write_text(json.dumps([{"keypoints": [10.0, 20.0, 0.9] * 17}]))  # COCO records, no width/height
+    one_error_line(predict(f"input={no_size}"), str(no_size), "width", "width=")
+    bare = tmp_path / "kp.npy"
+    np.save(bare, np.zeros((3, 17, 2)))
+    one_error_line(predict(f"input={bare}", "width=640", "height=480", "layout=openpose25"), "unknown layout 'openpose25'")
+    one_error_line(predict(f"input={bare}", "width=640", "height=480"), str(bare), "layout=")
+
+
+def test_predict_checkpoint_and_option_mistakes(tmp_path, monkeypatch, capsys, fake_ckpt):
+    kp = tmp_path / "kp.npz"
+    np.savez(kp, keypoints=np.zeros((2, 17, 2)), layout="h36m17", width=640, height=480)
+    gone = tmp_path / "no.ckpt"
+    one_error_line(run_entry("predict", tmp_path, monkeypatch, capsys, f"input={kp}", f"ckpt_path={gone}"), str(gone))
+    one_error_line(run_entry("predict", tmp_path, monkeypatch, capsys, f"input={kp}", f"ckpt_path={fake_ckpt}"),
+                   "cannot read checkpoint", str(fake_ckpt))
+    one_error_line(run_entry("predict", tmp_path, monkeypatch, capsys, f"ckpt_path={fake_ckpt}"), "input=")
+
+
+def test_predict_without_the_detector_environment(tmp_path, monkeypatch, capsys, fake_ckpt):
+    image = tmp_path / "photo.jpg"
+    image.write_bytes(b"\xff\xd8 never decoded: the environment check comes first")
+    env = tmp_path / "no-env" / "bin" / "python"
+    err = run_entry("predict", tmp_path, monkeypatch, capsys, f"input={image}", f"ckpt_path={fake_ckpt}",
+                    f"detector.python={env}")
+    one_error_line(err, "make install-detector", str(env))
+
+
+def test_eval_train_and_prepare_mistakes(tmp_path, monkeypatch, capsys, fake_ckpt):
+    gone = tmp_path / "gone.ckpt"
+    one_error_line(run_entry("eval", tmp_path, monkeypatch, capsys, f"ckpt_path={gone}"), str(gone))
+    one_error_line(run_entry("eval", tmp_path, monkeypatch, capsys, f"ckpt_path={fake_ckpt}"), str(fake_ckpt))
+    no_run = tmp_path / "no_run"
+    one_error_line(run_entry("train", tmp_path, monkeypatch, capsys, f"ckpt_path={no_run}"), str(no_run))
+    one_error_line(run_entry("train", tmp_path, monkeypatch, capsys, "data=cmu", f"data.root={tmp_path / 'nodata'}"),
+                   str(tmp_path / "nodata"))
+    from drpose.prepare.cli import main as prepare
+
+    with pytest.raises(SystemExit) as exit_info:
+        prepare(["check", str(tmp_path / "absent")])
+    assert exit_info.value.code == USER_ERROR_EXIT
+    one_error_line(capsys.readouterr().err, str(tmp_path / "absent"))
+
+
+def test_user_error_is_one_line_and_a_bug_keeps_its_exception(capsys):
+    @reports_user_errors
+    def user_mistake():
+        raise UserError("file x.json: bad\n  second line")
+
+    @reports_user_errors
+    def bug():
+        raise RuntimeError("a bug")
+
+    with pytest.raises(SystemExit) as exit_info:
+        user_mistake()
+    assert exit_info.value.code == USER_ERROR_EXIT
+    assert capsys.readouterr().err == "error: file x.json: bad second line\n"
+    with pytest.raises(RuntimeError, match="a bug"):  # not swallowed: Python prints its traceback
+        bug()
+
+
+def run_cli(tmp_path: Path, argv: list[str], **env_vars: str) -> subprocess.CompletedProcess:
+    env = {k: v for k, v in os.environ.items() if k != "HYDRA_FULL_ERROR"}
+    env |= {"OMP_NUM_THREADS": "1", **env_vars}
+    return subprocess.run([sys.executable, *argv], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
+
+
+HYDRA_APP = """
+import os, hydra
+from drpose.errors import UserError, reports_user_errors
+
+@hydra.main(version_base="1.3", config_path=None)
+@reports_user_errors
+def main(cfg):
+    raise UserError("input y.mp4: unreadable") if os.environ["MISTAKE"] == "user" else KeyError("a bug")
+
+main()
+"""
+
+
+def test_through_hydra_main_a_bug_keeps_its_traceback(tmp_path):
+    app = tmp_path / "app.py"
+    app.write_text(HYDRA_APP)
+    proc = run_cli(tmp_path, [str(app), f"hydra.run.dir={tmp_path / 'run'}"], MISTAKE="user")
+    assert proc.returncode == USER_ERROR_EXIT and "Traceback" not in proc.stdout + proc.stderr
+    one_error_line(proc.stderr, "input y.mp4: unreadable")
+    proc = run_cli(tmp_path, [str(app), f"hydra.run.dir={tmp_path / 'run'}"], MISTAKE="bug")
+    assert proc.returncode == 1 and "Traceback" in proc.stderr and "KeyError: 'a bug'" in proc.stderr
+
+
+def test_predict_script_prints_one_line(tmp_path):
+    """The real ``python predict.py`` of the checkout: exactly one stderr line, exit code 2."""
+    missing = tmp_path / "clip.mp4"
+    proc = run_cli(tmp_path, [str(REPO / "predict.py"), f"input={missing}", f"ckpt_path={REPO / 'README.md'}",
+                              f"hydra.run.dir={tmp_path / 'run'}"])
+    assert proc.returncode == USER_ERROR_EXIT and "Traceback" not in proc.stdout + proc.stderr
+    one_error_line(proc.stderr, str(missing))
