@@ -1,14 +1,14 @@
-"""MPI-INF-3DHP test-set reader on generated ``data_test_3dhp.npz`` files (SPEC section 3)."""
+"""MPI-INF-3DHP test-set reader on generated ``data_test_3dhp.npz`` files (docs/method.md#mpi-inf-3dhp-data)."""
 
 from __future__ import annotations
-
-from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 from hydra.utils import instantiate
 from omegaconf import OmegaConf
+
+from conftest import compose
 
 from drpose.data.mpi3dhp import (
     MPI3DHP_TO_H36M,
@@ -22,7 +22,6 @@ from drpose.geometry.cameras import project_to_2d
 from drpose.geometry.skeleton import JOINT_NAMES, LEFT, RIGHT
 from drpose.protocols import MPI3DHP_JOINTS
 
-REPO = Path(__file__).resolve().parents[1]
 # Pixels per mm and principal points, by hand: TS1-4 2048 px / 10 mm = 204.8; TS5-6 1920 / 10 = 1080 / 5.625 = 192.
 PINHOLE = {
     "studio": dict(f=7.32506 * 204.8, c=(1024 - 0.0322884 * 204.8, 1024 + 0.0929296 * 204.8), w=2048, h=2048),
@@ -98,7 +97,7 @@ def test_camera_vectors_hand_computed(test_file):
     outdoor = [2 * 8.770747185 / 10] * 2 + [2 * -0.104908645 / 10, 2 * 0.104899704 / 10, 0, 0, 0, 0, 0]
     np.testing.assert_allclose(arrays.camera[0], studio, atol=1e-6)
     np.testing.assert_allclose(arrays.camera[-1], outdoor, atol=1e-6)
-    # The constants are the SPEC's values before rounding.
+    # The constants are docs/method.md's values before rounding.
     assert round(STUDIO_CAMERA.focal_mm, 5) == 7.32506 and round(OUTDOOR_CAMERA.focal_mm, 4) == 8.7707
     assert np.round(STUDIO_CAMERA.center_mm, 4).tolist() == [-0.0323, 0.0929]
     assert np.round(OUTDOOR_CAMERA.center_mm, 4).tolist() == [-0.1049, 0.1049]
@@ -112,8 +111,7 @@ def test_targets_project_onto_the_2d(test_file):
 
 
 def test_datamodule_and_config(test_file):
-    cfg = OmegaConf.merge({"paths": {"data_dir": "unused"}},
-                          {"data": OmegaConf.load(REPO / "conf/data/3dhp.yaml")},
+    cfg = OmegaConf.merge(compose("train", test_file[0].parent, ["data=3dhp"]),
                           {"data": {"root": str(test_file[0].parent), "test_subjects": ["TS1", "TS5"],
                                     "test_stride": 2}})
     dm = instantiate(cfg.data)

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 import torch
 from hydra.utils import instantiate
-from omegaconf import OmegaConf
+
+from conftest import compose
 
 import drpose.config  # noqa: F401  (registers the resolvers the configs use)
 from drpose.data.cmu import CMUDataModule
@@ -89,9 +90,8 @@ def test_train_and_validation_clips(gt_module):
     assert train.action_names == val.action_names == gt_module.load_split("test").action_names
 
 
-def test_config_reads_the_detector_2d():
-    cfg = OmegaConf.merge({"paths": {"data_dir": str(SHARED / "data")}},
-                          {"data": OmegaConf.load(REPO / "conf/data/cmu.yaml")})
+def test_config_reads_the_detector_2d(tmp_path):
+    cfg = compose("train", tmp_path, ["data=cmu", f"paths.data_dir={SHARED / 'data'}"])
     dm = instantiate(cfg.data)
     assert isinstance(dm, CMUDataModule) and dm.batch_size == 512 and dm.units == "mm"
     assert dm.path_2d == CMU / "data_2d_cmu_detector.npz"

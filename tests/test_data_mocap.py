@@ -11,6 +11,8 @@ import pytest
 from hydra.utils import get_class, instantiate
 from omegaconf import OmegaConf
 
+from conftest import compose
+
 from drpose.data.datamodule import PoseDataModule
 from drpose.data.detector_noise import DetectorNoiseConfig
 from drpose.data.mocap import MocapDataModule, recentre_clip, to_metres_z_up
@@ -187,7 +189,8 @@ def test_bad_input_has_clear_messages(source, tmp_path: Path) -> None:
 
 
 def test_hydra_config_names_every_argument(source, tmp_path: Path) -> None:
-    data = OmegaConf.load(REPO / "conf" / "data" / "mocap.yaml")
+    cfg = compose("train", tmp_path, ["data=mocap"])  # with conf/data/_base.yaml and the noise table
+    data = cfg.data
     cls = get_class(data._target_)
     assert cls is MocapDataModule
     params = set(inspect.signature(cls.__init__).parameters)
@@ -197,11 +200,8 @@ def test_hydra_config_names_every_argument(source, tmp_path: Path) -> None:
         k: list(v) if isinstance(v, tuple) else v for k, v in DetectorNoiseConfig().__dict__.items()
     }
     assert data.batch_size == 512 and data.noise == "detector"
-    paths = {"cache_dir": str(tmp_path), "h36m_cameras": str(packaged_h36m_cameras())}
-    cfg = OmegaConf.create({"paths": paths})
-    cfg.data = data
     cfg.data.path, cfg.data.up_axis = str(source[0]), "y"
     cfg.data.train_subjects, cfg.data.test_subjects = ["A", "B"], ["C"]
     dm = instantiate(cfg.data)
-    assert isinstance(dm, MocapDataModule) and dm.root.parent == tmp_path
+    assert isinstance(dm, MocapDataModule) and dm.root.parent == Path(cfg.paths.cache_dir)
     assert len(dm.dataset("test").arrays) == 4 * 200 * 4

@@ -12,6 +12,8 @@ import torch
 from hydra.utils import get_class, instantiate
 from omegaconf import OmegaConf
 
+from conftest import compose
+
 from drpose.data.datamodule import PoseDataModule
 from drpose.data.detector_noise import DetectorNoiseConfig
 from drpose.data.pose_file import read_pose_file_without_pickle
@@ -22,7 +24,6 @@ from drpose.geometry.cameras import project_to_2d
 from drpose.geometry.skeleton import BONES
 from helpers import bone_lengths
 
-REPO = Path(__file__).resolve().parents[1]
 CLIPS = {"S1": 6, "S5": 6}
 
 
@@ -188,7 +189,8 @@ def test_bad_options_have_clear_messages(tmp_path: Path) -> None:
 
 
 def test_hydra_config_names_every_argument_and_the_defaults(tmp_path: Path) -> None:
-    data = OmegaConf.load(REPO / "conf" / "data" / "synthetic.yaml")
+    cfg = compose("train", tmp_path, ["data=synthetic", "seed=7"])  # with conf/data/_base.yaml and the noise table
+    data = cfg.data
     cls = get_class(data._target_)
     assert cls is SyntheticDataModule
     params = set(inspect.signature(cls.__init__).parameters)
@@ -198,11 +200,8 @@ def test_hydra_config_names_every_argument_and_the_defaults(tmp_path: Path) -> N
     assert OmegaConf.to_container(data.generator) == _lists(asdict(SyntheticConfig()))
     assert OmegaConf.to_container(data.noise_config) == _lists(asdict(DetectorNoiseConfig()))
     assert data.batch_size == 512
-    paths = {"cache_dir": str(tmp_path), "h36m_cameras": str(packaged_h36m_cameras())}
-    cfg = OmegaConf.create({"seed": 7, "paths": paths})
-    cfg.data = data
     dm = instantiate(cfg.data)
-    assert isinstance(dm, SyntheticDataModule) and dm.root.parent == tmp_path
+    assert isinstance(dm, SyntheticDataModule) and dm.root.parent == Path(cfg.paths.cache_dir)
     assert dm.seed == 7 and dm.motion_seed == 0  # shuffling follows the run's seed, the motion stays
 
 

@@ -2,7 +2,7 @@
 
 The 2D files are made by projecting the 3D with the real Human3.6M cameras, so every expected number
 below is derived here (rotation matrix from the quaternion, pinhole + distortion projection, the
-SPEC's normalisation formula), independently of the reader.
+normalisation formula of docs/method.md#human36m-data), independently of the reader.
 """
 
 from __future__ import annotations
@@ -10,13 +10,14 @@ from __future__ import annotations
 import json
 import math
 import zlib
-from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 from hydra.utils import instantiate
 from omegaconf import OmegaConf
+
+from conftest import compose
 
 from drpose.data.h36m import H36MDataModule
 from drpose.data.validation import PoseDataError
@@ -25,7 +26,6 @@ from drpose.geometry.calibration import load_cameras, packaged_h36m_cameras
 from drpose.geometry.cameras import project_to_2d
 from drpose.geometry.skeleton import H36M32_KEPT, flip_pose
 
-REPO = Path(__file__).resolve().parents[1]
 CAMERAS = load_cameras(packaged_h36m_cameras())
 CLIPS = {
     "S1": {"Directions": 12, "Directions 1": 10, "Walking": 9, "Walking 1": 11, "Eating 2": 8},
@@ -44,7 +44,7 @@ def rotation_matrix(q):
 
 
 def to_camera(world, cam):
-    """X_cam = R^T (X - t), SPEC section 2."""
+    """X_cam = R^T (X - t) (docs/method.md#human36m-data)."""
     return (world - np.asarray(cam.translation)) @ rotation_matrix(np.asarray(cam.orientation))
 
 
@@ -340,10 +340,8 @@ def test_datamodule_option_errors(files):
 
 
 def h36m_config(data_dir, **overrides):
-    cfg = OmegaConf.merge(
-        {"paths": {"data_dir": str(data_dir)}, "data": OmegaConf.load(REPO / "conf/data/h36m.yaml")},
-        {"data": overrides},
-    )
+    """``data=h36m`` as train.py composes it (with conf/data/_base.yaml), reading from ``data_dir``."""
+    cfg = OmegaConf.merge(compose("train", data_dir, ["data=h36m", f"paths.data_dir={data_dir}"]), {"data": overrides})
     return instantiate(cfg.data)
 
 

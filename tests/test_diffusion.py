@@ -1,4 +1,5 @@
-"""Schedule, counter-based noise, DDIM sampler and the multi-hypothesis refinement pipeline (SPEC 6).
+"""Schedule, counter-based noise, DDIM sampler and the multi-hypothesis refinement pipeline
+(docs/method.md#diffusion).
 
 Expected numbers come from closed forms written out here (plain-Python float64), known test vectors
 and invariants; the refiner is replaced by small stand-ins defined below.
@@ -120,8 +121,8 @@ def test_alpha_bar_matches_closed_form_with_clipped_betas():
     ab = cosine_alpha_bar(1000, 0.008)
     assert ab.dtype == torch.float64 and ab.shape == (1000,)
     torch.testing.assert_close(ab, torch.tensor(AB, dtype=torch.float64), rtol=1e-10, atol=0)
-    assert abs(ab[499].item() - 0.494) < 1e-3  # SPEC 6
-    assert abs(ab[999].item() - 2.4e-9) < 0.1e-9  # SPEC 6
+    assert abs(ab[499].item() - 0.494) < 1e-3  # docs/method.md#schedule-and-training
+    assert abs(ab[999].item() - 2.4e-9) < 0.1e-9
     # Only the last beta is clipped: ab_998 = f(999) / f(0), ab_999 = ab_998 * (1 - 0.999).
     f = lambda t: math.cos(((t / 1000) + 0.008) / 1.008 * math.pi / 2) ** 2  # noqa: E731
     assert ab[998].item() == pytest.approx(f(999) / f(0), rel=1e-9)
@@ -233,7 +234,7 @@ def test_noise_invariances():
 
 # ----------------------------------------------------------------------------------------------- sampler
 def test_ddim_one_step_matches_the_update_equation():
-    """A single step (999 -> 499) of a denoiser that returns a fixed pose P, against SPEC 6 by hand."""
+    """A single step (999 -> 499) of a denoiser that returns a fixed pose P, by hand (docs/method.md#ddim-sampling)."""
     P = random_poses(3, 3)
     y_T = torch.randn(3, 17, 3, generator=torch.Generator().manual_seed(4)) * 1.5  # some |y| > 1.1
     z = torch.randn(3, 17, 3, generator=torch.Generator().manual_seed(5))
@@ -404,7 +405,7 @@ def test_refine_input_errors(diffusion, mlp):
     with pytest.raises(ValueError, match=msg):
         refine(mlp, x, y_bar, diffusion, H=1, K=1, sample_ids=torch.tensor([0, 1], dtype=torch.int32))
     with pytest.raises(KeyError, match=r"unknown sampler 'euler'; available: \['ddim'\]"):
-        refine(mlp, x, y_bar, diffusion, H=1, K=1, sampler="euler")
+        refine(mlp, x, y_bar, diffusion, H=1, K=1, method="euler")
     with pytest.raises(ValueError, match=r"precision must be one of \('fp32', 'bf16'\), got 'fp16'"):
         refine(mlp, x, y_bar, diffusion, H=1, K=1, precision="fp16")
     with pytest.raises(ValueError, match=r"chunk_rows must be an int >= 2 \(flip=True\), got 1"):

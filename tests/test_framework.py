@@ -122,7 +122,8 @@ def test_checkpoint_of_another_architecture_names_the_keys(tmp_path):
 
 def test_predictor_ckpt_skips_stage_one(tmp_path):
     first, _ = _train(tmp_path / "a", "predictor=mlp", "refiner=none")
-    second, _ = _train(tmp_path / "b", "predictor=mlp", f"predictor.ckpt={first['checkpoint']}", "refiner=sgct")
+    second, _ = _train(tmp_path / "b", "predictor=mlp", f"stages.predictor.ckpt={first['checkpoint']}",
+                       "refiner=sgct")
     # The frozen predictor is the one given: its test numbers are unchanged.
     assert second["initial/mpjpe"] == pytest.approx(first["initial/mpjpe"], abs=1e-9)
     assert not (tmp_path / "b" / "train_run" / "checkpoints" / "predictor").exists()

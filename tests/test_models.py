@@ -47,15 +47,15 @@ PRM_PARAMS = (102 * 1024 + 1024) + (1024 * 34 + 34)  # Linear(102,1024), Linear(
 
 @pytest.mark.parametrize("name, expected", [("dcgct", 2_069_827), ("htnet", 3_048_489), ("mlp", MLP_PARAMS)])
 def test_predictor_parameter_counts(name: str, expected: int) -> None:
-    assert n_params(build_predictor(name)) == expected  # SPEC section 4
+    assert n_params(build_predictor(name)) == expected  # docs/method.md#initial-predictors
 
 
 def test_mlp_has_the_martinez_size() -> None:
-    assert MLP_PARAMS == 4_293_680  # "~4.3M parameters" (SPEC section 4)
+    assert MLP_PARAMS == 4_293_680  # "about 4.3M parameters" (docs/method.md)
 
 
 def test_refiner_parameter_counts() -> None:
-    assert n_params(build_refiner("sgct_prm")) == 1_113_002  # SPEC section 5
+    assert n_params(build_refiner("sgct_prm")) == 1_113_002  # docs/method.md#refiner
     assert n_params(build_refiner("sgct")) == 1_113_002 - PRM_PARAMS
     # The xyz gate has one more output per joint: Linear(1024, 51) instead of (1024, 34).
     assert n_params(build_refiner("sgct_prm", prm_gate="xyz")) == 1_113_002 + 17 * 1024 + 17
@@ -70,9 +70,7 @@ def test_configs_build_the_documented_models(group: str, counts: dict[str, int])
     for name, expected in counts.items():
         cfg = OmegaConf.to_container(OmegaConf.load(CONF / group / f"{name}.yaml"))
         assert cfg["name"] == name
-        if group == "predictor":
-            assert "ckpt" in cfg and cfg["ckpt"] is None
-        kwargs = {k: v for k, v in cfg.items() if k not in ("name", "ckpt", "loss")}
+        kwargs = {k: v for k, v in cfg.items() if k not in ("name", "condition")}  # the rest: arguments
         assert n_params(build(name, **kwargs)) == expected
     assert OmegaConf.to_container(OmegaConf.load(CONF / "refiner" / "none.yaml")) == {"name": "none"}
 
@@ -166,7 +164,7 @@ def test_cheb_conv_matches_the_sum_of_terms(cin: int, cout: int) -> None:
         conv.bias.normal_()
     x = torch.randn(4, NUM_JOINTS, cin)
     basis = chebyshev_basis(bone_adjacency()).float()
-    expected = sum(basis[k] @ x @ conv.weight[k] for k in range(3)) + conv.bias  # SPEC 5: sum_k T_k X W_k + b
+    expected = sum(basis[k] @ x @ conv.weight[k] for k in range(3)) + conv.bias  # sum_k T_k X W_k + b
     torch.testing.assert_close(conv(x.transpose(0, 1)).transpose(0, 1), expected)
 
 

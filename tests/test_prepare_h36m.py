@@ -13,7 +13,7 @@ from drpose.prepare.h36m import convert_3d, read_pose_cdf
 
 cdfwrite = pytest.importorskip("cdflib.cdfwrite")
 
-# The 17 joints kept from the 32 (written out by hand from the removed list of SPEC section 2).
+# The 17 joints kept from the 32 (written out by hand from the removed list of docs/method.md#human36m-data).
 KEPT = [0, 1, 2, 3, 6, 7, 8, 12, 13, 14, 15, 17, 18, 19, 25, 26, 27]
 
 

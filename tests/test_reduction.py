@@ -1,4 +1,4 @@
-"""Hypothesis reduction (SPEC 7) against constructed cases and invariants."""
+"""Hypothesis reduction (docs/method.md#reductions-and-metrics) against constructed cases and invariants."""
 
 from __future__ import annotations
 

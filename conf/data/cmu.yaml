@@ -1,4 +1,8 @@
 # CMU motion capture seen by the Human3.6M cameras (data/cmu/README.md): split from the README.
+defaults:
+  - _base
+  - _self_
+
 _target_: drpose.data.cmu.CMUDataModule
 root: ${paths.data_dir}/cmu
 file_3d: data_3d_cmu.npz
@@ -11,10 +15,3 @@ val_clip_every: 6                        # 9 of the 71 training clips (11% of fr
 train_subjects: ${drpose_protocol:cmu_train_subjects}   # drpose.protocols.CMU_TRAIN_SUBJECTS
 val_subjects: []
 test_subjects: ${drpose_protocol:cmu_test_subjects}     # drpose.protocols.CMU_TEST_SUBJECTS
-batch_size: 512
-eval_batch_size: null
-num_workers: 0
-flip_train: true
-stride: 1
-test_stride: 1
-limit: null

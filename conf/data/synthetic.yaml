@@ -3,6 +3,11 @@
 # hash covers every setting below that changes the files), so nothing has to be downloaded.
 # Default size: train 4 people x 8 clips x 50 frames x 4 cameras = 6,400 rows (12,800 with flip),
 # val 1,200 rows, test 2,000 rows.
+defaults:
+  - _base
+  - noise_config: detector     # drpose.data.detector_noise.DetectorNoiseConfig's defaults (pixels)
+  - _self_
+
 _target_: drpose.data.synthetic.SyntheticDataModule
 cache_dir: ${paths.cache_dir}
 camera_file: ${paths.h36m_cameras}     # each subject is seen by the cameras of the same-named H36M subject
@@ -22,23 +27,8 @@ generator:
   angle_noise_smooth_s: 0.15
   volume_center: [0.0, 0.0]            # world x, y (metres) of the capture-volume centre
   volume_radius: 1.5                   # the root stays within this distance of it (metres)
-noise_config:                          # drpose.data.noise.DetectorNoiseConfig (pixels)
-  # Hip RHip RKnee RFoot LHip LKnee LFoot Spine Thorax Neck Head LSho LElb LWri RSho RElb RWri
-  sigma_px: [4.0, 4.5, 5.5, 6.0, 4.5, 5.5, 6.0, 4.0, 4.0, 4.5, 5.0, 4.5, 7.0, 8.0, 4.5, 7.0, 8.0]
-  frame_correlation: 0.8
-  p_outlier: 0.01
-  sigma_outlier_px: 30.0
-  p_limb_swap_start: 0.004
-  limb_swap_frames: [3, 12]
 train_subjects: [S1, S5, S6, S7]
 val_subjects: [S8]
 test_subjects: [S9, S11]               # distinct people, never used for selection
 val_clip_every: 0                      # only used when val_subjects is empty
-batch_size: 512
-eval_batch_size: null
-num_workers: 0
-flip_train: true
-stride: 1
-test_stride: 1
-limit: null
 seed: ${oc.select:seed,1}              # training-batch shuffling (the run's seed)

@@ -1,4 +1,6 @@
-# SGCT alone (SPEC section 5 without the PRM): the SGCT output is the refined pose. 972,680 parameters.
+# SGCT alone (docs/method.md#refiner, without the PRM): the SGCT output is the refined pose.
+# 972,680 parameters.
+# Every key but `name` is an argument of drpose.models.sgct.SGCTRefiner (see sgct_prm.yaml).
 name: sgct
 dim: 96
 num_layers: 5
@@ -6,4 +8,3 @@ num_heads: 4
 dropout: 0.1
 cheb_order: 2
 prm: false
-inference_chunk: 256    # rows per slice in eval mode without gradients (same result, cache-friendly)

@@ -1,4 +1,6 @@
-# DRPose refiner: SGCT + PRM (SPEC section 5), 1,113,002 parameters with these defaults.
+# DRPose refiner: SGCT + PRM (docs/method.md#refiner), 1,113,002 parameters with these defaults.
+# Every key but `name` is an argument of drpose.models.sgct.SGCTRefiner. Execution settings keep the
+# class defaults unless added, e.g. +refiner.inference_chunk=512 (rows per slice in eval mode, same result).
 name: sgct_prm
 dim: 96
 num_layers: 5
@@ -9,4 +11,3 @@ prm: true
 prm_gate: xy           # xy as published; xyz gates all three coordinates
 prm_hidden: 1024
 prm_dropout: 0.5
-inference_chunk: 256    # rows per slice in eval mode without gradients (same result, cache-friendly)

@@ -1,6 +1,6 @@
-# Multi-hypothesis DDIM refinement (SPEC 6). Every key is a keyword argument of
+# Multi-hypothesis DDIM refinement (docs/method.md#diffusion). Every key is a keyword argument of
 # drpose.diffusion.refine, so callers pass the group as `refine(..., **cfg.sampler)`.
-sampler: ddim       # name in drpose.diffusion.SAMPLERS
+method: ddim        # the sampling algorithm: a name in drpose.diffusion.SAMPLERS
 H: 10               # hypotheses per sample (independent noises sharing x and y_bar)
 K: 1                # DDIM steps (grid reversed(linspace(-1, T-1, K+1).int()))
 eta: 1.0            # DDIM stochasticity; 1 as in the paper

@@ -1,9 +1,12 @@
-"""OmegaConf resolvers used by the configs, registered once before Hydra composes anything."""
+"""What Hydra needs before it composes a config: drpose's OmegaConf resolvers and the configs that are
+Python defaults (the detector-noise table, ``data/noise_config/detector``), registered once on import."""
 
 from __future__ import annotations
 
 import os
+from dataclasses import asdict
 
+from hydra.core.config_store import ConfigStore
 from omegaconf import OmegaConf
 
 from drpose.geometry.calibration import ASSET_DIR
@@ -43,4 +46,14 @@ def register_resolvers() -> None:
     OmegaConf.register_new_resolver("drpose_protocol", config_value, replace=True)
 
 
+def register_configs() -> None:
+    """Store the detector-noise table as the config ``data/noise_config/detector`` (used by data=synthetic
+    and data=mocap): the defaults of :class:`drpose.data.detector_noise.DetectorNoiseConfig` are its one source."""
+    from drpose.data.detector_noise import DetectorNoiseConfig
+
+    table = {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(DetectorNoiseConfig()).items()}
+    ConfigStore.instance().store(group="data/noise_config", name="detector", node=table)
+
+
 register_resolvers()
+register_configs()

@@ -1,5 +1,6 @@
 """``python eval.py ckpt_path=...``: the initial predictor and every reduction of the refined hypotheses,
-on the test split, written to ``results.json`` (SPEC sections 7 and 9)."""
+on the test split, written to ``results.json`` (docs/method.md#reductions-and-metrics,
+docs/method.md#evaluation-protocol)."""
 
 from __future__ import annotations
 

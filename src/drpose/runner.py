@@ -67,7 +67,23 @@ def module_cfg(ckpt: dict[str, Any], path: Path) -> dict[str, Any]:
     cfg = ckpt.get("cfg") or (ckpt.get("hyper_parameters") or {}).get("cfg")
     if not isinstance(cfg, dict) or "predictor" not in cfg:
         raise ValueError(f"{path} is not a drpose checkpoint: it holds no resolved config ('cfg')")
-    return cfg
+    return upgrade_stored_cfg(cfg)
+
+
+def upgrade_stored_cfg(cfg: dict[str, Any]) -> dict[str, Any]:
+    """Rename the keys of configs stored before the stage-1 settings left the predictor group: a copy with
+    ``predictor.ckpt`` / ``predictor.loss`` under ``stages.predictor`` and ``sampler.sampler`` as
+    ``sampler.method``. (Old ``inference_chunk`` keys stay: they are still constructor arguments.)"""
+    predictor = dict(cfg["predictor"])
+    moved = {k: predictor.pop(k) for k in ("ckpt", "loss") if k in predictor}
+    stages = dict(cfg.get("stages") or {})
+    stages["predictor"] = {**moved, **(stages.get("predictor") or {})}  # a stored stages value wins
+    out = {**cfg, "predictor": predictor, "stages": stages}
+    sampler = dict(cfg.get("sampler") or {})
+    if "sampler" in sampler:
+        sampler.setdefault("method", sampler.pop("sampler"))
+        out["sampler"] = sampler
+    return out
 
 
 def load_state(module: torch.nn.Module, state: dict[str, torch.Tensor], path: Path, what: str) -> None:

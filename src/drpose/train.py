@@ -1,5 +1,5 @@
 """``python train.py``: stage 1 trains the predictor, stage 2 the refiner on the frozen predictor, then
-the test split is evaluated exactly as ``eval.py`` does (SPEC sections 4, 8, 9)."""
+the test split is evaluated exactly as ``eval.py`` does (docs/method.md#training)."""
 
 from __future__ import annotations
 

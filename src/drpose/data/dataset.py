@@ -3,7 +3,7 @@
 Every DataModule in drpose produces :class:`PoseArrays`; :class:`PoseDataset` turns them into batches,
 dicts of tensors with these keys (shapes for a batch of B):
 
-- ``pose_2d`` (B, 17, 2) float32, normalised image coordinates (SPEC section 2)
+- ``pose_2d`` (B, 17, 2) float32, normalised image coordinates (docs/method.md#human36m-data)
 - ``pose_3d`` (B, 17, 3) float32, camera frame, metres, root-relative (joint 0 = 0)
 - ``root`` (B, 3) float32, camera-frame root position in metres (the trajectory, used by JPMA)
 - ``camera`` (B, 9) float32, camera vector (see :mod:`drpose.geometry.cameras`)

@@ -1,4 +1,4 @@
-"""Human3.6M in the VideoPose3D layout (SPEC section 2)."""
+"""Human3.6M in the VideoPose3D layout (docs/method.md#human36m-data)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""MPI-INF-3DHP test set from the converted ``data_test_3dhp.npz`` (SPEC section 3).
+"""MPI-INF-3DHP test set from the converted ``data_test_3dhp.npz`` (docs/method.md#mpi-inf-3dhp-data).
 
 The file holds ``data`` = {TS1..TS6: {valid (N,), data_3d (N, 17, 3) mm (annot3, camera frame),
 data_2d (N, 17, 2) px}} in 3DHP joint order. Only valid frames are kept; joints are put in Human3.6M
@@ -36,7 +36,7 @@ from drpose.geometry.cameras import Camera, normalize_screen_coordinates
 from drpose.geometry.skeleton import NUM_JOINTS
 from drpose.protocols import MPI3DHP_SEQUENCES
 
-# Human3.6M joint i takes 3DHP joint MPI3DHP_TO_H36M[i] (SPEC section 3).
+# Human3.6M joint i takes 3DHP joint MPI3DHP_TO_H36M[i].
 MPI3DHP_TO_H36M = (14, 8, 9, 10, 11, 12, 13, 15, 1, 16, 0, 5, 6, 7, 2, 3, 4)
 SCENE_NAMES = ["GS", "noGS", "Outdoor"]
 SCENE_OF_SEQUENCE = {"TS1": 0, "TS2": 0, "TS3": 1, "TS4": 1, "TS5": 2, "TS6": 2}
@@ -65,7 +65,7 @@ class SensorCamera:
         )
 
 
-# Public 3DHP test-set calibration (SPEC section 3 gives these values rounded).
+# Public 3DHP test-set calibration (docs/method.md gives these values rounded).
 STUDIO_CAMERA = SensorCamera(7.32506, (-0.0322884, 0.0929296), (10.0, 10.0), 2048, 2048)  # TS1-TS4
 OUTDOOR_CAMERA = SensorCamera(8.770747185, (-0.104908645, 0.104899704), (10.0, 5.625), 1920, 1080)  # TS5-6
 

@@ -1,4 +1,4 @@
-"""Reader for the VideoPose3D file layout and the DataModule built on it (SPEC section 2).
+"""Reader for the VideoPose3D file layout and the DataModule built on it (docs/method.md#human36m-data).
 
 Layout: ``positions_3d`` = {subject: {action: (N, 32|17, 3) world}} in one file and ``positions_2d`` =
 {subject: {action: [cameras x (N, 17, 2) pixels]}} in another. Each (subject, action, camera) becomes
@@ -39,7 +39,7 @@ CameraSource = Mapping[str, Sequence[Camera]] | str | Path
 
 
 def action_category(action: str) -> str:
-    """``"Walking 1"`` -> ``"Walking"``: the name before the first space (SPEC section 2)."""
+    """``"Walking 1"`` -> ``"Walking"``: the name before the first space."""
     return action.split(" ")[0]
 
 
@@ -253,7 +253,7 @@ def _camera_rows(world: np.ndarray, px: np.ndarray, cam: Camera, labels: dict[st
     root = xyz[:, 0]  # (F, 3) trajectory
     f = len(world)
     return {
-        "pose_3d": (xyz - root[:, None]).astype(np.float32),  # root-relative (SPEC section 2)
+        "pose_3d": (xyz - root[:, None]).astype(np.float32),  # root-relative
         "root": root.astype(np.float32),
         "pose_2d": normalize_screen_coordinates(px.astype(np.float64), cam.res_w, cam.res_h).astype(np.float32),
         "camera": np.broadcast_to(cam.intrinsic_vector(), (f, 9)),

@@ -1,4 +1,4 @@
-"""Reducing H hypotheses (B, H, J, 3) to one pose (B, J, 3) (SPEC section 7).
+"""Reducing H hypotheses (B, H, J, 3) to one pose (B, J, 3) (docs/method.md#reductions-and-metrics).
 
 ``p_agg`` and ``j_agg`` are deployable; ``oracle_p_best`` and ``oracle_j_best`` read the ground truth and
 must be labelled as oracles wherever their numbers are shown.
@@ -47,8 +47,8 @@ def aggregate_jpma(hyps: torch.Tensor, x_2d: torch.Tensor, root: torch.Tensor, c
     for name, (value, shape) in expect.items():
         if value.shape != shape:
             raise ValueError(f"aggregate_jpma: {name} must have shape {shape} to match hyps, got {tuple(value.shape)}")
-    absolute = hyps + root[:, None, None, :]  # (B, H, J, 3) camera frame (SPEC 7: add the root trajectory)
-    proj = project_to_2d(absolute, camera[:, None, :])  # (B, H, J, 2), full Human3.6M model (SPEC 2)
+    absolute = hyps + root[:, None, None, :]  # (B, H, J, 3) camera frame: add the root trajectory
+    proj = project_to_2d(absolute, camera[:, None, :])  # (B, H, J, 2), full Human3.6M model
     err = torch.linalg.norm(proj - x_2d[:, None], dim=-1)  # (B, H, J)
     return _pick(hyps, err.argmin(dim=1))
 

@@ -1,4 +1,5 @@
-"""Multi-hypothesis refinement: H hypotheses x K DDIM steps with flip test-time augmentation (SPEC 1, 6).
+"""Multi-hypothesis refinement: H hypotheses x K DDIM steps with flip test-time augmentation
+(docs/method.md#hypotheses-and-flip-augmentation).
 
 All B*H (sample, hypothesis) rows go through the refiner together, chunked over rows so that memory stays
 bounded; each chunk runs all K steps. Refiners that accept ``group`` (SGCT) get one 2D pose and timestep
@@ -28,7 +29,7 @@ PRECISIONS = ("fp32", "bf16")
 
 
 class _FlipTTADenoiser:
-    """``denoise(y_t, t)`` over one chunk's rows; with flip, both passes in one refiner call (SPEC 6)."""
+    """``denoise(y_t, t)`` over one chunk's rows; with flip, both passes in one refiner call."""
 
     def __init__(
         self, refiner: Refiner, y_bar: torch.Tensor, x: torch.Tensor, group: int, flip: bool, bf16: bool
@@ -103,14 +104,14 @@ def refine(
     return_steps: bool = False,
     callback: Callable[[dict[str, Any]], None] | None = None,
     precision: str = "fp32",
-    sampler: str = "ddim",
+    method: str = "ddim",
     y_bar_flipped: torch.Tensor | None = None,
 ) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:
     """H hypotheses per sample: x (B, 17, 2), y_bar (B, 17, 3) -> (B, H, 17, 3) [, steps (B, K, H, 17, 3)].
 
     ``sample_ids`` (B,) int64 key the noise (pass dataset row indices for batch-independent results;
     default 0..B-1). ``chunk_rows`` bounds the rows of one refiner call (both flip passes included).
-    ``y_bar_flipped``: the predictor's output for the flipped 2D, used by the mirrored pass (SPEC 6);
+    ``y_bar_flipped``: the predictor's output for the flipped 2D, used by the mirrored pass;
     default ``flip_pose(y_bar)``. ``precision="bf16"`` runs the refiner under autocast, state in fp32.
     ``callback`` gets the sampler's per-step dict plus ``chunk``, ``chunks`` and ``rows`` (start, end).
     """
@@ -122,7 +123,7 @@ def refine(
     passes = 2 if flip else 1
     if not isinstance(chunk_rows, int) or chunk_rows < passes:
         raise ValueError(f"refine: chunk_rows must be an int >= {passes} (flip={flip}), got {chunk_rows!r}")
-    sample_fn = _get_sampler(sampler)
+    sample_fn = _get_sampler(method)
     grid = diffusion.ddim_grid(K)
     _warn_if_training(refiner)
 
@@ -188,7 +189,7 @@ def refine_naive(
     flip: bool = True,
     seed: int = 0,
     sample_ids: torch.Tensor | None = None,
-    sampler: str = "ddim",
+    method: str = "ddim",
     y_bar_flipped: torch.Tensor | None = None,
 ) -> torch.Tensor:
     """Reference for :func:`refine`: a Python loop over hypotheses, separate plain and flipped passes.
@@ -198,7 +199,7 @@ def refine_naive(
     sample_ids = _check_inputs(x, y_bar, sample_ids, y_bar_flipped)
     if not isinstance(H, int) or H < 1:
         raise ValueError(f"refine_naive: H (hypotheses) must be an int >= 1, got {H!r}")
-    sample_fn = _get_sampler(sampler)
+    sample_fn = _get_sampler(method)
     grid = diffusion.ddim_grid(K)
     _warn_if_training(refiner)
     with torch.inference_mode():

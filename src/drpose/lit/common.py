@@ -18,7 +18,7 @@ LOSSES: dict[str, Callable[[torch.Tensor, torch.Tensor], torch.Tensor]] = {
 
 def lr_factor(epoch: int, decay: float, decay_every_5: float) -> float:
     """LR multiplier at the start of 0-based ``epoch``: after each finished epoch e (1-based),
-    lr *= decay_every_5 if e % 5 == 0 else decay (SPEC sections 4 and 8)."""
+    lr *= decay_every_5 if e % 5 == 0 else decay (docs/method.md#training)."""
     factor = 1.0
     for e in range(1, epoch + 1):
         factor *= decay_every_5 if e % 5 == 0 else decay
@@ -34,7 +34,7 @@ def build_optimizer(params, optim_cfg) -> tuple[torch.optim.Optimizer, torch.opt
 
 
 def predict_with_flip(predictor: nn.Module, x: torch.Tensor, flip: bool = True) -> torch.Tensor:
-    """Predictor output with test-time flip: mean of f(x) and flip(f(flip(x))) (SPEC section 4)."""
+    """Predictor output with test-time flip: mean of f(x) and flip(f(flip(x))) (docs/method.md#training)."""
     if not flip:
         return predictor(x)
     both = predictor(torch.cat([x, flip_pose(x)]))  # (2B, 17, 3)

@@ -1,4 +1,5 @@
-"""Stage 2 and evaluation: a frozen initial predictor and the trainable diffusion refiner (SPEC 1, 6, 8)."""
+"""Stage 2 and evaluation: a frozen initial predictor and the trainable diffusion refiner
+(docs/method.md#training, docs/method.md#diffusion)."""
 
 from __future__ import annotations
 
@@ -31,7 +32,7 @@ def refiner_from_cfg(rcfg: dict[str, Any]) -> torch.nn.Module | None:
 
 def sampler_kwargs(scfg: dict[str, Any]) -> dict[str, Any]:
     """Keyword arguments of :func:`drpose.diffusion.refine.refine` from a ``sampler`` config."""
-    keys = ("sampler", "H", "K", "eta", "flip", "seed", "chunk_rows", "precision")
+    keys = ("method", "H", "K", "eta", "flip", "seed", "chunk_rows", "precision")
     return {k: scfg[k] for k in keys if k in scfg}
 
 
@@ -55,8 +56,9 @@ class DRPoseModule(L.LightningModule):
         self.test_sampler = dict(cfg["sampler"])
         self.per_step = False
 
-    # The official code leaves the frozen predictor in train mode (dropout, DropPath and BatchNorm
-    # statistics keep changing, SPEC section 8): here it is in eval mode whatever the module's mode.
+    # The official code leaves the frozen predictor in train mode (dropout, DropPath and BatchNorm statistics
+    # keep changing; docs/method.md#fixes-to-the-published-code): here it is in eval mode whatever the
+    # module's mode.
     def train(self, mode: bool = True) -> "DRPoseModule":
         super().train(mode)
         self.predictor.eval()
@@ -96,9 +98,9 @@ class DRPoseModule(L.LightningModule):
     def training_step(self, batch: dict[str, torch.Tensor], batch_idx: int) -> torch.Tensor:
         y0, y_bar, x = batch["pose_3d"], batch["initial"], batch["pose_2d"]
         t = self.diffusion.sample_timesteps(len(y0), device=y0.device)  # (B,) per-sample timesteps
-        y_t = self.diffusion.q_sample(y0, t, torch.randn_like(y0))  # SPEC 6, forward process
+        y_t = self.diffusion.q_sample(y0, t, torch.randn_like(y0))  # forward process
         y0_hat = self.refiner(y_t, y_bar, x, t)  # x0-prediction
-        loss = self.loss_fn(y0_hat, y0)  # SPEC 8, weighted MPJPE on y0_hat only
+        loss = self.loss_fn(y0_hat, y0)  # weighted MPJPE on y0_hat only
         self.log("train/loss", loss, prog_bar=True, on_step=True, on_epoch=True, batch_size=len(y0))
         return loss
 

@@ -1,4 +1,4 @@
-"""Stage 1: train the deterministic initial predictor (SPEC section 4)."""
+"""Stage 1: train the deterministic initial predictor (docs/method.md#initial-predictors, #training)."""
 
 from __future__ import annotations
 
@@ -12,13 +12,9 @@ from drpose.lit.common import LOSSES, build_optimizer, predict_with_flip
 from drpose.metrics.functional import mpjpe
 from drpose.models.registry import build_predictor
 
-# Keys of a predictor config that are not constructor arguments.
-PREDICTOR_META_KEYS = ("name", "ckpt", "loss")
-
-
 def predictor_from_cfg(pcfg: dict[str, Any]) -> torch.nn.Module:
-    """Build the predictor named in a ``predictor`` config group."""
-    kwargs = {k: v for k, v in pcfg.items() if k not in PREDICTOR_META_KEYS}
+    """Build the predictor named in a ``predictor`` config group (every key but ``name`` is an argument)."""
+    kwargs = {k: v for k, v in pcfg.items() if k != "name"}
     return build_predictor(pcfg["name"], **kwargs)
 
 

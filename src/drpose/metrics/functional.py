@@ -1,4 +1,4 @@
-"""Pure pose-error functions over batched poses ``(..., J, C)`` (SPEC sections 3, 7 and 9).
+"""Pure pose-error functions over batched poses ``(..., J, C)`` (docs/method.md#reductions-and-metrics).
 
 Every function keeps the inputs' units: feed millimetres to get millimetres (PCK thresholds are in the
 same units, so PCK / AUC expect millimetres). Errors are root-relative only if the inputs are.
@@ -10,10 +10,11 @@ from collections.abc import Sequence
 
 import torch
 
-# MPI-INF-3DHP PCK/AUC joints in Human3.6M order: all but 0 Hip, 7 Spine, 9 Neck/Nose (SPEC section 3).
+# MPI-INF-3DHP PCK/AUC joints in Human3.6M order: all but 0 Hip, 7 Spine, 9 Neck/Nose
+# (docs/method.md#mpi-inf-3dhp-data).
 PCK_EXCLUDED_JOINTS = (0, 7, 9)
 PCK_JOINTS = tuple(j for j in range(17) if j not in PCK_EXCLUDED_JOINTS)
-# AUC thresholds 0, 5, ..., 150 mm (SPEC section 3).
+# AUC thresholds 0, 5, ..., 150 mm.
 AUC_THRESHOLDS_MM = tuple(float(t) for t in range(0, 155, 5))
 
 

@@ -1,4 +1,7 @@
-"""Training losses on 3D poses (SPEC sections 4 and 8): plain and joint-weighted MPJPE, scalar, differentiable."""
+"""Training losses on 3D poses: plain and joint-weighted MPJPE, scalar, differentiable.
+
+Which loss trains which network: docs/method.md#training.
+"""
 
 from __future__ import annotations
 
@@ -8,7 +11,7 @@ import torch
 
 from drpose.metrics.functional import check_pair
 
-# Per-joint weights of the weighted MPJPE, Human3.6M-17 order (SPEC section 8; DC-GCT and the refiner).
+# Per-joint weights of the weighted MPJPE, Human3.6M-17 order (DC-GCT and the refiner).
 JOINT_WEIGHTS = (1.0, 1.0, 2.5, 2.5, 1.0, 2.5, 2.5, 1.0, 1.0, 1.0, 1.5, 1.5, 4.0, 4.0, 1.5, 4.0, 4.0)
 
 
@@ -20,7 +23,8 @@ def mpjpe_loss(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
 
 def weighted_mpjpe(pred: torch.Tensor, target: torch.Tensor,
                    weights: Sequence[float] | torch.Tensor = JOINT_WEIGHTS) -> torch.Tensor:
-    """Weighted MPJPE (SPEC section 8): mean over samples and joints of w_j * ||pred_j - target_j||_2: scalar."""
+    """Weighted MPJPE: mean over samples and joints of w_j * ||pred_j - target_j||_2, a scalar
+    (docs/method.md#reductions-and-metrics)."""
     check_pair("weighted_mpjpe", pred, target)
     w = torch.as_tensor(weights, dtype=pred.dtype, device=pred.device)
     if w.shape != (pred.shape[-2],):

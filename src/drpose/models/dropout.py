@@ -1,9 +1,9 @@
-"""Dropout whose CPU masks cost a quarter of the random draws: ~2x faster than ``nn.Dropout`` there.
+"""Dropout whose CPU masks cost a quarter of ``nn.Dropout``'s random draws (speed: docs/benchmarks.md).
 
-torch's CPU dropout draws one Mersenne-Twister number per element (``bernoulli_``), a fifth of a
-refiner training step. Here one 64-bit draw gives four 16-bit lanes, each compared with a threshold, so
-an element is dropped with probability ``round(p * 65536) / 65536`` (within 8e-6 of ``p``) and kept
-ones are scaled by ``1 / (1 - p)``. On other devices this is ``F.dropout`` (fused kernels there).
+torch's CPU dropout draws one Mersenne-Twister number per element (``bernoulli_``). Here one 64-bit
+draw gives four 16-bit lanes, each compared with a threshold, so an element is dropped with probability
+``round(p * 65536) / 65536`` (within 8e-6 of ``p``) and kept ones are scaled by ``1 / (1 - p)``. On other
+devices this is ``F.dropout`` (fused kernels there).
 """
 
 from __future__ import annotations

@@ -1,4 +1,5 @@
-"""Fixed graph matrices of the 17-joint skeleton and the joint-mixing convolution (SPEC sections 4, 5).
+"""Fixed graph matrices of the 17-joint skeleton and the joint-mixing convolution
+(docs/method.md#initial-predictors, docs/method.md#refiner).
 
 Every model in :mod:`drpose.models` keeps its hidden state *joint-major*, ``(J, B, C)``: mixing joints
 with a fixed ``(J', J)`` matrix is then one plain matrix product against the ``(J, B*C)`` view, with no
@@ -40,7 +41,7 @@ def sym_normalize(adj: Tensor, eps: float = 1e-5) -> Tensor:
 
 
 def chebyshev_basis(adj: Tensor, order: int = 2) -> Tensor:
-    """``[T_0, ..., T_order]`` of ``L = I - D^-1 (A + I)`` (SPEC 5): T0 = I, T1 = L, Tk = 2 L T(k-1) - T(k-2).
+    """``[T_0, ..., T_order]`` of ``L = I - D^-1 (A + I)``: T0 = I, T1 = L, Tk = 2 L T(k-1) - T(k-2).
 
     ``adj`` is the 0/1 adjacency without self loops; returns (order + 1, J, J).
     """
@@ -77,7 +78,7 @@ def stgcn_partitions(
     right: Sequence[int] = RIGHT,
     centre: int = SPINE,
 ) -> Tensor:
-    """DC-GCT's four ST-GCN spatial partitions (SPEC 4): self, towards the centre, away, symmetric.
+    """DC-GCT's four ST-GCN spatial partitions: self, towards the centre, away, symmetric.
 
     The graph is self + tree edges + left/right partner edges, normalised by each receiving joint's
     degree (ST-GCN's column normalisation, written receiver x sender here), then split by the sender's

@@ -103,7 +103,7 @@ def zero_root(pose: Tensor) -> Tensor:
     return F.pad(pose[:, 1:], (0, 0, 1, 0))
 
 
-# Rows per slice on accelerators, where large batches pay off: ~3 GB peak for a refiner pass.
+# Rows per slice on accelerators, where large batches pay off (its peak memory: docs/benchmarks.md).
 ACCELERATOR_CHUNK = 32768
 
 
@@ -115,8 +115,8 @@ def run_in_chunks(
 
     Rows are independent then, so the result is the same. ``grouped`` tensors hold one entry per
     ``group`` consecutive rows; slices keep whole groups. On CPU, slices of ``chunk`` rows stay in cache
-    and run ~1.5x faster than one big batch; elsewhere slices are at least ``ACCELERATOR_CHUNK`` rows.
-    Either way memory stays bounded (a 120k-row refiner pass on CPU peaks at a few hundred MB).
+    (faster than one big batch); elsewhere slices are at least ``ACCELERATOR_CHUNK`` rows. Either way the
+    activations of one slice bound the memory, whatever the batch (figures: docs/benchmarks.md).
     """
     n = rows[0].shape[0]
     step = chunk if rows[0].device.type == "cpu" else max(chunk, ACCELERATOR_CHUNK)
@@ -137,7 +137,7 @@ def check_chunk(chunk: int, where: str) -> int:
 
 
 class ResidualSelfAttention(nn.Module):
-    """``x + DropPath(MHSA(LN(x)))`` on (J, B, C): DC-GCT's global module and HTNet's body level (SPEC 4)."""
+    """``x + DropPath(MHSA(LN(x)))`` on (J, B, C): DC-GCT's global module and HTNet's body level."""
 
     def __init__(self, dim: int, num_heads: int, drop_path: float, proj_drop: float) -> None:
         super().__init__()

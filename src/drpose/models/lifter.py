@@ -1,5 +1,5 @@
 """The shell both transformer lifters share: per-joint embedding + position embedding -> blocks ->
-LayerNorm -> Linear(dim->3) (SPEC section 4), run in row slices at inference."""
+LayerNorm -> Linear(dim->3) (docs/method.md#initial-predictors), run in row slices at inference."""
 
 from __future__ import annotations
 

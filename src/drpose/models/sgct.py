@@ -1,4 +1,5 @@
-"""The DRPose refiner: SGCT (GraFormer-style graph transformer, DiT-conditioned) with the PRM gate (SPEC 5).
+"""The DRPose refiner: SGCT (GraFormer-style graph transformer, DiT-conditioned) with the PRM gate
+(docs/method.md#refiner).
 
 ``forward(y_t, y_bar, x, t) -> y0_hat`` (x0-prediction). Hidden state is joint-major (J, B, C).
 """
@@ -23,7 +24,7 @@ PRM_GATES = ("xy", "xyz")
 
 
 class ChebConv(nn.Module):
-    """Chebyshev graph convolution ``sum_k T_k X W_k + b`` on the skeleton (SPEC 5: K=2, 3 terms)."""
+    """Chebyshev graph convolution ``sum_k T_k X W_k + b`` on the skeleton (K=2: 3 terms)."""
 
     def __init__(self, in_dim: int, out_dim: int, order: int = 2) -> None:
         super().__init__()
@@ -91,7 +92,7 @@ class ConditionedAttentionBlock(nn.Module):
         def grouped(z: Tensor) -> Tensor:
             return z.view(j, u, b // u, c)  # (J, U, G, C)
 
-        # SPEC 5: x = x + gate * Dropout(sublayer(LN(x) * (1 + scale) + shift)), once per sublayer.
+        # x = x + gate * Dropout(sublayer(LN(x) * (1 + scale) + shift)), once per sublayer.
         a = self.attn(modulate(grouped(self.norm_attn(x)), shift1, scale1).view(j, b, c))
         x = gated_residual(grouped(x), gate1, grouped(self.drop(a))).view(j, b, c)
         f = self.ff(modulate(grouped(self.norm_ff(x)), shift2, scale2).view(j, b, c))
@@ -119,7 +120,7 @@ class SGCTRefiner(nn.Module):
     ``prm_gate="xy"`` gates x and y as published (z is the SGCT's); ``"xyz"`` gates all three.
     In eval mode without gradients, batches run in slices of ``inference_chunk`` rows (same result).
     ``forward(..., group=G)`` takes one 2D pose and timestep per G consecutive rows (the H hypotheses of
-    a sample): the conditioning, 28% of a pass's FLOPs, is computed once per group.
+    a sample): the conditioning (time embedding, 2D ChebConv, DiT modulations) is computed once per group.
     """
 
     accepts_group = True  # drpose.diffusion.refine passes group=H
@@ -161,9 +162,9 @@ class SGCTRefiner(nn.Module):
 
     def intermediate(self, y_t: Tensor, y_bar: Tensor, x: Tensor, t: Tensor) -> Tensor:
         """The SGCT output ``y_mid`` (B, 17, 3), before the PRM gate; x (U, 17, 2), t (U,), U divides B."""
-        h = self.input_conv(torch.cat([y_bar, y_t], dim=-1).transpose(0, 1))  # (J, B, C); SPEC 5 input
+        h = self.input_conv(torch.cat([y_bar, y_t], dim=-1).transpose(0, 1))  # (J, B, C)
         time = self.time_mlp(sinusoidal_embedding(t, self.dim))  # (U, C)
-        # SPEC 5: c = MLP_t(sinusoidal(t)) + ChebConv(x); only SiLU(c) is used by the modulations.
+        # c = MLP_t(sinusoidal(t)) + ChebConv(x); only SiLU(c) is used by the modulations.
         silu_c = F.silu(self.cond_conv(x.transpose(0, 1)).add_(time))  # (J, U, C)
         for attn, cheb in zip(self.attn_blocks, self.cheb_blocks):
             h = cheb(attn(h, silu_c))
@@ -172,7 +173,7 @@ class SGCTRefiner(nn.Module):
     def gate(self, y_mid: Tensor, y_bar: Tensor) -> Tensor:
         """PRM: ``s * y_mid + (1 - s) * y_bar`` on the gated coordinates, s = MLP([y_mid, y_bar])."""
         b = y_mid.shape[0]
-        # SPEC 5 PRM: MLP over the flattened [y_mid, y_bar] (17 x 6 = 102 values) -> sigmoid gates.
+        # PRM: MLP over the flattened [y_mid, y_bar] (17 x 6 = 102 values) -> sigmoid gates.
         s = self.prm(torch.cat([y_mid, y_bar], dim=-1).reshape(b, -1)).view(b, NUM_JOINTS, -1)  # (B, 17, 2|3)
         dt = torch.promote_types(y_mid.dtype, y_bar.dtype)  # autocast may leave y_mid and s in bf16
         y_mid, y_bar, s = y_mid.to(dt), y_bar.to(dt), s.to(dt)

@@ -1,4 +1,5 @@
-"""``drpose-prepare check <folder>``: is a prepared data folder usable? (SPEC sections 2 and 3)
+"""``drpose-prepare check <folder>``: is a prepared data folder usable? (docs/method.md#human36m-data,
+docs/method.md#mpi-inf-3dhp-data)
 
 Checks the files of Human3.6M (``data_3d_h36m.npz`` + ``data_2d_h36m_<source>.npz``), MPI-INF-3DHP
 (``data_test_3dhp.npz``, optional ``data_train_3dhp.npz``) or the CMU benchmark (``data_3d_cmu.npz``,

@@ -1,4 +1,5 @@
-"""``drpose-prepare h36m``: the original Human3.6M release (CDF) to the VideoPose3D files (SPEC section 2).
+"""``drpose-prepare h36m``: the original Human3.6M release (CDF) to the VideoPose3D files
+(docs/method.md#human36m-data).
 
 Reads ``<source>/<subject>/MyPoseFeatures/D3_Positions/<Action>.cdf`` (variable ``Pose``, shape
 (1, N, 96), millimetres, 32 joints) and writes ``data_3d_h36m.npz`` with ``positions_3d`` =

@@ -1,4 +1,5 @@
-"""``drpose-prepare 3dhp``: MPI-INF-3DHP test annotations (MATLAB v7.3) to ``data_test_3dhp.npz`` (SPEC 3).
+"""``drpose-prepare 3dhp``: MPI-INF-3DHP test annotations (MATLAB v7.3) to ``data_test_3dhp.npz``
+(docs/method.md#mpi-inf-3dhp-data).
 
 The official ``mpi_inf_3dhp_test_set/TS<k>/annot_data.mat`` files are HDF5. MATLAB writes arrays
 column-major, so h5py sees every MATLAB shape reversed: the MATLAB arrays ``annot2`` (2, 17, 1, N),
@@ -25,7 +26,7 @@ from drpose.io import atomic_write_npz
 from drpose.protocols import MPI3DHP_JOINTS, MPI3DHP_SEQUENCES
 
 RESOLUTION = {"TS1": (2048, 2048), "TS2": (2048, 2048), "TS3": (2048, 2048), "TS4": (2048, 2048),
-              "TS5": (1920, 1080), "TS6": (1920, 1080)}  # (width, height) px, SPEC section 3
+              "TS5": (1920, 1080), "TS6": (1920, 1080)}  # (width, height) px
 ANNOTATIONS_3D = ("annot3", "univ_annot3")
 
 
@@ -114,5 +115,5 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--output", required=True, help="folder for data_test_3dhp.npz")
     p.add_argument("--sequences", nargs="+", default=list(MPI3DHP_SEQUENCES), help="test sequences to convert")
     p.add_argument("--annotation-3d", choices=ANNOTATIONS_3D, default="annot3",
-                   help="3D annotation for data_3d (SPEC: annot3; some public files use univ_annot3)")
+                   help="3D annotation for data_3d (annot3, as most public code; some files use univ_annot3)")
     p.set_defaults(func=run)
