@@ -87,8 +87,8 @@ def test_world_camera_round_trip_and_rotation_matrix(cameras):
     world = rng.uniform(-2, 2, (4, 17, 3))
     for cam in cameras["S9"]:
         xc = world_to_camera(world, cam.orientation, cam.translation)
-        # X_cam = R^T (X - t) with R the camera-to-world rotation (SPEC section 2); the file's
-        # quaternions are unit to ~2e-8, which the two formulas treat differently by < 1 micrometre.
+        # X_cam = R^T (X - t) with R the camera-to-world rotation (docs/method.md#human36m-data); the
+        # file's quaternions are unit to ~2e-8, which the two formulas treat differently by < 1 micrometre.
         r = rotation_matrix(np.asarray(cam.orientation))
         np.testing.assert_allclose(xc, (world - np.asarray(cam.translation)) @ r, atol=1e-6)
         np.testing.assert_allclose(camera_to_world(xc, cam.orientation, cam.translation), world, atol=1e-6)

@@ -1,8 +1,9 @@
 """Figures: 3D poses in the style of the DRPose paper's Figure 5, H/K sweep plots, pose animations.
 
 Never opens a window: figures live on matplotlib's Agg canvas without pyplot, so pyplot's global state and
-backend stay untouched. Poses are camera-frame Human3.6M-17 (x right, y down, z forward; SPEC section 2)
-and are drawn upright: z as depth, -y as up. Files are written atomically (temp file, then rename).
+backend stay untouched. Poses are camera-frame Human3.6M-17 (x right, y down, z forward;
+docs/method.md#human36m-data) and are drawn upright: z as depth, -y as up. Files are written atomically
+(temp file, then rename).
 """
 
 from __future__ import annotations

@@ -36,7 +36,7 @@ class Camera:
 
 
 def normalize_screen_coordinates(x: np.ndarray, w: float, h: float) -> np.ndarray:
-    """Pixels to normalised image units: ``X / w * 2 - [1, h / w]`` (SPEC section 2)."""
+    """Pixels to normalised image units: ``X / w * 2 - [1, h / w]`` (docs/method.md#human36m-data)."""
     assert x.shape[-1] == 2
     return x / w * 2.0 - np.array([1.0, h / w], dtype=x.dtype)
 
@@ -66,7 +66,7 @@ def world_to_camera(x: np.ndarray, orientation, translation) -> np.ndarray:
 
 
 def project_to_2d(x: torch.Tensor, camera: torch.Tensor) -> torch.Tensor:
-    """Full Human3.6M projection with radial and tangential distortion (SPEC section 2).
+    """Full Human3.6M projection with radial and tangential distortion (docs/method.md#human36m-data).
 
     x: (..., J, 3) camera-frame points (absolute, not root-relative); camera: (..., 9) broadcastable
     to x's leading dims. Returns (..., J, 2) in normalised image units. x/z and y/z are clamped to [-1, 1].
@@ -82,7 +82,7 @@ def project_to_2d(x: torch.Tensor, camera: torch.Tensor) -> torch.Tensor:
 
 
 def flip_camera(camera: torch.Tensor | np.ndarray) -> torch.Tensor | np.ndarray:
-    """Camera vector of the mirrored image: negate c_x and p1 (SPEC section 2)."""
+    """Camera vector of the mirrored image: negate c_x and p1."""
     out = camera.clone() if isinstance(camera, torch.Tensor) else camera.copy()
     out[..., 2] = -out[..., 2]
     out[..., 7] = -out[..., 7]

@@ -1,4 +1,4 @@
-"""The Human3.6M 17-joint skeleton and left/right flipping (SPEC section 2)."""
+"""The Human3.6M 17-joint skeleton and left/right flipping (docs/method.md#human36m-data)."""
 
 from __future__ import annotations
 
