@@ -1,0 +1,40 @@
+"""The thread default under sharing: cores less the busy ones, at least one; OMP_NUM_THREADS wins."""
+
+from __future__ import annotations
+
+import torch
+
+from drpose.threads import apply_thread_default, available_cores, busy_cores, default_threads
+
+
+def test_default_threads_subtracts_busy_cores():
+    assert default_threads(cores=2, busy=0.2) == 2  # idle: every core
+    assert default_threads(cores=2, busy=1.2) == 1
+    assert default_threads(cores=2, busy=2.1) == 1  # a 2-thread job beside us: one thread, never zero
+    assert default_threads(cores=16, busy=3.6) == 12
+    assert default_threads(cores=4, busy=9.0) == 1
+
+
+def test_probes_are_sane():
+    assert 1 <= available_cores() <= (__import__("os").cpu_count() or 1)
+    assert busy_cores(samples=2, interval=0.0) >= 0.0
+
+
+def test_omp_num_threads_wins(monkeypatch):
+    before = torch.get_num_threads()
+    monkeypatch.setenv("OMP_NUM_THREADS", "1")
+    torch.set_num_threads(1)
+    try:
+        assert apply_thread_default() == 1
+    finally:
+        torch.set_num_threads(before)
+
+
+def test_apply_sets_torch_threads(monkeypatch):
+    before = torch.get_num_threads()
+    monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
+    monkeypatch.setattr("drpose.threads.busy_cores", lambda: 0.0)
+    try:
+        assert apply_thread_default() == available_cores() == torch.get_num_threads()
+    finally:
+        torch.set_num_threads(before)
