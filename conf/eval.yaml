@@ -18,4 +18,6 @@ eval:
   # test, or val: the validation clips of the training subjects (for choices such as K, never the test set)
   split: test
   per_step: false
+  # Uncertainty calibration (docs/uncertainty.md): stored (the checkpoint's, for this K) | fit (eval.split=val) | none
+  calibrate: stored
   figures: 4

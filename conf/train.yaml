@@ -45,6 +45,11 @@ stages:
     val_H: 1
     val_K: 1
 
+# After stage 2: fit the spread's calibration on <= limit validation poses for each K (docs/uncertainty.md).
+calibration:
+  K: ["${sampler.K}"]
+  limit: 2000
+
 eval:
   # Add the curve of every sampling step (labelled "per_step", never used for selection).
   per_step: false

@@ -19,8 +19,10 @@ from torchmetrics import Metric
 from drpose.diffusion.reduction import aggregate_jpma, average, oracle_best_joint, oracle_best_pose
 from drpose.metrics.functional import mpjpe
 from drpose.metrics.pose_error import PCKMetric, PoseErrorMetric
+from drpose.metrics.uncertainty import UncertaintyMetric
 
 INITIAL = "initial"
+REPORTED = "j_agg"  # the headline reduction, whose uncertainty is reported
 
 # Result name -> reduction of hypotheses (B, H, 17, 3) to poses (B, 17, 3), given the batch.
 REDUCERS = {
@@ -77,6 +79,8 @@ class PoseEvaluator(nn.Module):
         if self.scene_names:
             s = len(self.scene_names)
             self.pck = nn.ModuleDict({m: PCKMetric(num_groups=s, group_names=self.scene_names) for m in names})
+        # Spread of the hypotheses around the reported pose (H >= 2): drpose.calibrate reads it.
+        self.uncertainty = UncertaintyMetric() if REPORTED in modes else None
         self.curves = nn.ModuleDict()
         if num_steps > 0:
             self.curves = nn.ModuleDict({m: StepCurve(num_steps, g) for m in ("p_agg", "j_agg") if m in modes})
@@ -95,6 +99,8 @@ class PoseEvaluator(nn.Module):
         preds = {INITIAL: initial}
         if hyps is not None:
             preds.update(self.reduce(hyps, batch, self.modes))
+            if self.uncertainty is not None and hyps.shape[1] >= 2:
+                self.uncertainty.update(hyps, preds[REPORTED], target, batch["index"])
         for name, pred in preds.items():
             self.errors[name].update(pred, target, action)
             if self.scene_names:

@@ -12,6 +12,7 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
+from drpose.calibrate import uncertainty_results
 from drpose.checkpoint import AtomicCheckpointIO, load_checkpoint
 from drpose.io import atomic_write_json, write_csv
 from drpose.lit.drpose_module import DRPoseModule
@@ -119,6 +120,7 @@ def load_drpose(path: str | Path, cfg_overrides: dict[str, Any] | None = None) -
         load_state(module.predictor, {k.removeprefix("predictor."): v for k, v in state.items()}, path, what)
     else:
         load_state(module, state, path, what)
+    module.calibration = ckpt.get("calibration")  # drpose.calibrate: per-K scales of the spread, or None
     return module.eval(), cfg
 
 
@@ -137,6 +139,7 @@ def run_test(module: DRPoseModule, datamodule: L.LightningDataModule, cfg: DictC
     trainer = build_trainer(cfg, run_dir, callbacks=[], max_epochs=1, loggers=loggers)
     trainer.test(module, datamodule=datamodule, verbose=False)
     flat, table = module.evaluator.compute()
+    flat.update(uncertainty_results(module, cfg, run_dir, loggers, extra.get("checkpoint"), trainer.is_global_zero))
     arrays = datamodule.evaluation_dataset().arrays
     results: dict[str, Any] = {
         **flat,

@@ -16,6 +16,7 @@ from omegaconf import DictConfig
 
 import drpose.config  # noqa: F401  (registers resolvers)
 from drpose.callbacks.training import EpochSeed, SaveOnInterrupt
+from drpose.calibrate import calibrate_after_training
 from drpose.checkpoint import load_checkpoint, save_checkpoint
 from drpose.lit.drpose_module import NO_REFINER, DRPoseModule
 from drpose.lit.predictor_module import PredictorModule
@@ -121,6 +122,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         info = fit_stage("refiner", module, dm, cfg, run_dir, cfg.stages.refiner.max_epochs, resuming)
         final = ck / "refiner" / "refiner.ckpt"
         export(final, "drpose", cfgd, info)
+        calibrate_after_training(final, cfg, run_dir)  # the spread's scale, on the validation split only
         module.load_state_dict(info["state_dict"])
         log.info("stage 2 done: %s (%s, val MPJPE %s mm)", final, info["selected"], info["best_val_mpjpe"])
 
