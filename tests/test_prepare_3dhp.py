@@ -88,7 +88,7 @@ def test_errors_name_file_dataset_and_shape(test_set, tmp_path: Path, capsys: py
         read_annotations(tmp_path / "a" / "annot_data.mat")
     no_valid = {k: v for k, v in arrays["TS1"].items() if k != "valid_frame"}
     write_mat(tmp_path / "b" / "annot_data.mat", no_valid)
-    with pytest.raises(KeyError, match=r"no dataset 'valid_frame' \(found: \['annot2', 'annot3', 'univ_annot3'\]\)"):
+    with pytest.raises(ValueError, match=r"no dataset 'valid_frame' \(found: \['annot2', 'annot3', 'univ_annot3'\]\)"):
         read_annotations(tmp_path / "b" / "annot_data.mat")
     short = dict(arrays["TS1"], annot2=arrays["TS1"]["annot2"][..., :4])
     write_mat(tmp_path / "c" / "annot_data.mat", short)

@@ -106,7 +106,7 @@ def test_errors_name_file_and_expectation(source: Path, tmp_path: Path, capsys: 
     assert "no folder S5/MyPoseFeatures/D3_Positions" in err and "<Action>.cdf" in err
     assert not (tmp_path / "o" / "data_3d_h36m.npz").exists()
     write_pose_cdf(tmp_path / "v.cdf", pose_for(2, 0), variable="Angles")
-    with pytest.raises(KeyError, match=r"v.cdf: no variable 'Pose' \(found: \['Angles'\]\)"):
+    with pytest.raises(ValueError, match=r"v.cdf: no variable 'Pose' \(found: \['Angles'\]\)"):
         read_pose_cdf(tmp_path / "v.cdf")
     write_pose_cdf(tmp_path / "w.cdf", pose_for(2, 0)[..., :90])
     with pytest.raises(ValueError, match=r"w.cdf: variable 'Pose' has shape \(1, 2, 90\), expected \(1, N, 96\)"):

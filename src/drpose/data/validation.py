@@ -14,8 +14,10 @@ from typing import Any
 
 import numpy as np
 
+from drpose.errors import UserError
 
-class PoseDataError(ValueError):
+
+class PoseDataError(UserError):
     """A pose file or a data option does not hold what drpose expects."""
 
 
@@ -38,17 +40,24 @@ def load_npz(
     """
     path = require_file(path, what)
     # Checked first so that np.load never falls back to unpickling a bare file.
-    if not zipfile.is_zipfile(path):
+    # np.load unpickles any file that does not start with the zip magic, whatever its end says.
+    with open(path, "rb") as f:
+        magic = f.read(4)
+    if magic != b"PK\x03\x04" or not zipfile.is_zipfile(path):
         raise PoseDataError(f"{what} {path} is not a valid .npz archive (not a zip file)")
     try:
         archive = np.load(path, allow_pickle=True)
-    except (zipfile.BadZipFile, OSError, ValueError, EOFError) as err:
+    except Exception as err:  # noqa: BLE001 - a damaged zip directory raises zipfile, OS and value errors
         raise PoseDataError(f"{what} {path} is not a valid .npz archive: {err}") from err
     with archive:
         missing = [k for k in keys if k not in archive.files]
         if missing:
             raise PoseDataError(f"{what} {path} has no key '{missing[0]}' (found: {sorted(archive.files)})")
-        values = {k: archive[k] for k in (*keys, *optional) if k in archive.files}
+        try:
+            values = {k: archive[k] for k in (*keys, *optional) if k in archive.files}
+        except Exception as err:  # noqa: BLE001 - a damaged member or pickle raises any type (zip, zlib, pickle)
+            raise PoseDataError(f"{what} {path}: an entry cannot be read, the file is damaged "
+                                f"({type(err).__name__}: {err})") from err
     return {k: v.item() if v.dtype == object and v.shape == () else v for k, v in values.items()}
 
 

@@ -70,6 +70,11 @@ def load_videopose_files(file_3d: str | Path, file_2d: str | Path) -> VideoPoseF
         require_mapping(data, f"{path}: '{key}'", "a dict {subject: {action: array}}")
         for subject, clips in data.items():
             require_mapping(clips, f"{path}: {key}[{subject!r}]", "a dict {action: array}")
+            names = [subject, *clips]
+            if not all(isinstance(n, str) for n in names):
+                bad = next(n for n in names if not isinstance(n, str))
+                raise PoseDataError(f"{path}: {key}[{subject!r}]: subject and action names must be strings, "
+                                    f"found {bad!r}")
     _check_symmetry(Path(file_2d), d2.get("metadata"))
     return VideoPoseFiles(Path(file_3d), Path(file_2d), d3, d2["positions_2d"])
 
@@ -78,10 +83,14 @@ def _check_symmetry(path: Path, metadata: Any) -> None:
     """A 2D file whose metadata names other left/right joints is not in Human3.6M order."""
     if not isinstance(metadata, Mapping) or "keypoints_symmetry" not in metadata:
         return
-    left, right = (sorted(int(j) for j in side) for side in metadata["keypoints_symmetry"])
-    if (left, right) != (sorted(LEFT), sorted(RIGHT)):
+    found = metadata["keypoints_symmetry"]
+    try:
+        found = [sorted(int(j) for j in side) for side in found]
+    except (TypeError, ValueError, OverflowError):
+        pass  # not lists of joint indices: reported as found
+    if found != [sorted(LEFT), sorted(RIGHT)]:
         raise PoseDataError(
-            f"{path}: metadata keypoints_symmetry is {[left, right]}, expected the Human3.6M-17 layout "
+            f"{path}: metadata keypoints_symmetry is {found!r:.120}, expected the Human3.6M-17 layout "
             f"{[list(LEFT), list(RIGHT)]} (layout_name: {metadata.get('layout_name')!r})"
         )
 

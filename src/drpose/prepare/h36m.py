@@ -50,14 +50,21 @@ def read_pose_cdf(path: str | Path) -> np.ndarray:
         raise ValueError(f"{path}: not a readable CDF file ({type(err).__name__}: {err})") from err
     names = list(info.zVariables) + list(info.rVariables)
     if "Pose" not in names:
-        raise KeyError(f"{path}: no variable 'Pose' (found: {names})")
-    pose = np.asarray(cdf.varget("Pose"), dtype=np.float64)
-    if pose.ndim < 2 or pose.shape[-1] != 96:
-        raise ValueError(
-            f"{path}: variable 'Pose' has shape {pose.shape}, expected (1, N, 96) (32 joints x 3, mm)"
-        )
-    positions = pose.reshape(-1, 32, 3) / 1000.0  # (N, 32, 3) mm -> metres
-    return positions.astype(np.float32)
+        raise ValueError(f"{path}: no variable 'Pose' (found: {names})")
+    try:
+        pose = np.asarray(cdf.varget("Pose"))
+    except Exception as err:  # noqa: BLE001 - damaged records raise zlib, gzip, struct, memory errors
+        raise ValueError(f"{path}: variable 'Pose' cannot be read ({type(err).__name__}: {err})") from err
+    if pose.dtype.kind not in "biuf" or pose.ndim < 2 or pose.shape[-1] != 96 or pose.size == 0:
+        raise ValueError(f"{path}: variable 'Pose' has shape {pose.shape}, expected (1, N, 96) (32 joints x 3, "
+                         f"mm) of numbers, found {pose.dtype}")
+    if not np.all(np.isfinite(pose)):
+        raise ValueError(f"{path}: variable 'Pose' holds {int((~np.isfinite(pose)).sum())} NaN/inf values")
+    with np.errstate(over="ignore"):
+        positions = (pose.reshape(-1, 32, 3) / 1000.0).astype(np.float32)  # (N, 32, 3) mm -> metres
+    if not np.all(np.isfinite(positions)):
+        raise ValueError(f"{path}: variable 'Pose' holds values beyond the float32 range")
+    return positions
 
 
 def convert_3d(

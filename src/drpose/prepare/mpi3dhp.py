@@ -32,8 +32,13 @@ ANNOTATIONS_3D = ("annot3", "univ_annot3")
 
 def _read_dataset(mat, path: Path, key: str, tail: tuple[int, ...]) -> np.ndarray:
     """Dataset ``key`` as h5py shows it, (N, *tail); ``tail`` is the reversed MATLAB shape without N."""
+    import h5py
+
     if key not in mat:
-        raise KeyError(f"{path}: no dataset '{key}' (found: {sorted(mat.keys())})")
+        raise ValueError(f"{path}: no dataset '{key}' (found: {sorted(mat.keys())})")
+    if not isinstance(mat[key], h5py.Dataset) or mat[key].dtype.kind not in "biuf":
+        found = mat[key].dtype if isinstance(mat[key], h5py.Dataset) else type(mat[key]).__name__
+        raise ValueError(f"{path}: '{key}' is {found}, expected a numeric dataset")
     values = np.asarray(mat[key][()])
     if values.ndim != 1 + len(tail) or tuple(values.shape[1:]) != tail:
         matlab = tuple(reversed(tail)) + ("N",)
@@ -55,20 +60,27 @@ def read_annotations(path: str | Path, annotation_3d: str = "annot3") -> dict[st
         raise ValueError(f"annotation_3d must be one of {ANNOTATIONS_3D}, got '{annotation_3d}'")
     if not h5py.is_hdf5(path):
         raise ValueError(f"{path}: not an HDF5 file (the release's annot_data.mat is MATLAB v7.3 = HDF5)")
-    with h5py.File(path, "r") as mat:
-        valid = _read_dataset(mat, path, "valid_frame", (1,))[:, 0]  # (N,)
-        pose_2d = _read_dataset(mat, path, "annot2", (1, 17, 2))[:, 0]  # (N, 17, 2)
-        pose_3d = _read_dataset(mat, path, annotation_3d, (1, 17, 3))[:, 0]  # (N, 17, 3)
+    try:
+        with h5py.File(path, "r") as mat:
+            valid = _read_dataset(mat, path, "valid_frame", (1,))[:, 0]  # (N,)
+            pose_2d = _read_dataset(mat, path, "annot2", (1, 17, 2))[:, 0]  # (N, 17, 2)
+            pose_3d = _read_dataset(mat, path, annotation_3d, (1, 17, 3))[:, 0]  # (N, 17, 3)
+    except (OSError, RuntimeError, KeyError) as err:  # HDF5's errors for a damaged file or object
+        raise ValueError(f"{path}: damaged HDF5 file ({type(err).__name__}: {err})") from err
     counts = {"valid_frame": len(valid), "annot2": len(pose_2d), annotation_3d: len(pose_3d)}
     if len(set(counts.values())) != 1:
         raise ValueError(f"{path}: frame counts differ between datasets: {counts}")
     if not np.isin(valid, (0, 1)).all():
         raise ValueError(f"{path}: 'valid_frame' holds values other than 0 and 1: {np.unique(valid)[:10]}")
-    return {
-        "valid": valid.astype(bool),
-        "data_3d": pose_3d.astype(np.float32),
-        "data_2d": pose_2d.astype(np.float32),
-    }
+    keep = valid.astype(bool)
+    with np.errstate(over="ignore"):
+        out = {"valid": keep, "data_3d": pose_3d.astype(np.float32), "data_2d": pose_2d.astype(np.float32)}
+    for name, key in (("annot2", "data_2d"), (annotation_3d, "data_3d")):  # invalid frames may hold garbage
+        bad = ~np.isfinite(out[key][keep]).all(axis=(1, 2))  # (valid frames,)
+        if bad.any():
+            raise ValueError(f"{path}: '{name}' holds NaN/inf (or values beyond float32) in valid frame "
+                             f"{int(np.flatnonzero(keep)[np.argmax(bad)])}")
+    return out
 
 
 def convert_test_set(

@@ -1,0 +1,131 @@
+"""Property: mutated release files given to ``drpose-prepare`` (3DHP ``annot_data.mat`` = HDF5, Human3.6M
+``D3_Positions`` CDF) either read into finite, well-shaped arrays or raise a ValueError naming the file.
+Profiles: tests/fuzzing.py."""
+
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import assume, example, given
+from hypothesis import strategies as st
+
+from drpose.prepare.h36m import read_pose_cdf
+from drpose.prepare.mpi3dhp import read_annotations
+from fuzzing import assert_finite, check_contract, mutated, mutated_bytes
+
+h5py = pytest.importorskip("h5py")
+cdfwrite = pytest.importorskip("cdflib.cdfwrite")
+
+RNG = np.random.default_rng(2)
+FRAMES = 6
+MAT = {  # MATLAB shapes; HDF5 stores them reversed
+    "annot2": RNG.uniform(0, 2048, (2, 17, 1, FRAMES)),
+    "annot3": RNG.uniform(-1500, 5000, (3, 17, 1, FRAMES)),
+    "univ_annot3": RNG.uniform(-1500, 5000, (3, 17, 1, FRAMES)),
+    "valid_frame": (np.arange(FRAMES) % 3 != 0).astype(np.float64).reshape(1, FRAMES),
+}
+CDF = {"Pose": RNG.uniform(-2000, 2000, (1, FRAMES, 96)).round(1)}
+
+
+def write_mat(path: Path, doc) -> None:
+    with h5py.File(path, "w") as f:
+        for key, value in (doc.items() if isinstance(doc, dict) else [("annot2", doc)]):
+            key = str(key) or "_"
+            if isinstance(value, dict):
+                f.create_group(key)
+                continue
+            try:
+                arr = np.asarray(value)
+            except ValueError:
+                arr = np.asarray(repr(value))
+            if arr.dtype.kind in "OU":
+                arr = np.asarray(repr(value).encode())
+            f.create_dataset(key, data=np.ascontiguousarray(arr.T))
+
+
+def mat_bytes(doc) -> bytes:
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / "m.mat"
+        try:
+            write_mat(path, doc)
+        except (ValueError, TypeError):  # a name or a value HDF5 cannot store: not a file a user can have
+            assume(False)
+        return path.read_bytes()
+
+
+_CDF_TYPES = {"f": "CDF_DOUBLE", "i": "CDF_INT8", "u": "CDF_UINT1", "b": "CDF_UINT1"}
+
+
+def cdf_bytes(doc) -> bytes:
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / "p.cdf"
+        cdf = cdfwrite.CDF(str(path), cdf_spec={"Majority": "Row_major"}, delete=True)
+        cdf.write_globalattrs({})
+        for key, value in (doc.items() if isinstance(doc, dict) else []):
+            arr = np.asarray(value) if isinstance(value, np.ndarray) else None
+            if arr is None or arr.dtype.kind not in _CDF_TYPES or arr.ndim < 2 or not arr.size or not str(key):
+                continue  # a variable this writer cannot store is left out (a dropped variable)
+            spec = {"Variable": str(key), "Data_Type": getattr(cdfwrite.CDF, _CDF_TYPES[arr.dtype.kind]),
+                    "Num_Elements": 1, "Rec_Vary": True, "Dim_Sizes": list(arr.shape[1:])}
+            try:
+                cdf.write_var(spec, var_attrs={}, var_data=arr.astype(np.float64 if arr.dtype.kind == "f" else arr.dtype))
+            except Exception:  # noqa: BLE001 - the writer's limits, not the reader's
+                assume(False)
+        cdf.close()
+        return path.read_bytes()
+
+
+@st.composite
+def files(draw, seed, to_bytes):
+    edit = draw(st.sampled_from(["structure", "structure", "structure", "bytes", "both"]))
+    doc = draw(mutated(seed, numpy=True)) if edit != "bytes" else seed
+    raw = to_bytes(doc)
+    return draw(mutated_bytes(raw)) if edit != "structure" else raw
+
+
+def _check_3dhp(out) -> None:
+    n = len(out["valid"])
+    assert out["valid"].dtype == bool and out["valid"].shape == (n,)
+    assert_finite("data_3d (valid frames)", out["data_3d"][out["valid"]], (None, 17, 3))
+    assert_finite("data_2d (valid frames)", out["data_2d"][out["valid"]], (None, 17, 2))
+    assert out["data_3d"].shape == (n, 17, 3) and out["data_2d"].shape == (n, 17, 2)
+
+
+def _check_cdf(pose) -> None:
+    assert_finite("Pose", pose, (None, 32, 3))
+    assert len(pose) > 0
+
+
+@given(files(MAT, mat_bytes))
+@example(mat_bytes({**MAT, "annot2": np.full((2, 17, 1, FRAMES), np.nan)}))  # NaN in valid frames
+@example(mat_bytes({k: v for k, v in MAT.items() if k != "valid_frame"}))  # was KeyError
+@example(mat_bytes(MAT)[:-100])  # truncated HDF5: was OSError
+@example(mat_bytes({**MAT, "annot3": np.asarray([[b"ab"]])}))  # strings
+def test_3dhp_mat_reads_or_names_the_file(raw) -> None:
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / "annot_data.mat"
+        path.write_bytes(raw)
+        check_contract(lambda: read_annotations(path), path, ValueError, _check_3dhp)
+
+
+@given(files(CDF, cdf_bytes))
+@example(cdf_bytes({"Angles": CDF["Pose"]}))  # was KeyError
+@example(cdf_bytes({"Pose": np.full((1, FRAMES, 96), np.inf)}))  # non-finite
+@example(cdf_bytes(CDF)[:-200])  # truncated
+def test_h36m_cdf_reads_or_names_the_file(raw) -> None:
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / "Walking.cdf"
+        path.write_bytes(raw)
+        check_contract(lambda: read_pose_cdf(path), path, ValueError, _check_cdf)
+
+
+def test_unmutated_seeds_read() -> None:
+    with tempfile.TemporaryDirectory() as folder:
+        (Path(folder) / "a.mat").write_bytes(mat_bytes(MAT))
+        _check_3dhp(read_annotations(Path(folder) / "a.mat"))
+        (Path(folder) / "p.cdf").write_bytes(cdf_bytes(CDF))
+        np.testing.assert_allclose(read_pose_cdf(Path(folder) / "p.cdf"), CDF["Pose"].reshape(-1, 32, 3) / 1000,
+                                   rtol=1e-6)
