@@ -4,6 +4,7 @@ the test split is evaluated exactly as ``eval.py`` does (docs/method.md#training
 from __future__ import annotations
 
 import logging
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -15,6 +16,7 @@ from lightning.pytorch.utilities.exceptions import SIGTERMException
 from omegaconf import DictConfig
 
 import drpose.config  # noqa: F401  (registers resolvers)
+from drpose.callbacks.divergence import DIVERGED_EXIT, DivergenceGuard, TrainingDiverged
 from drpose.callbacks.training import EpochSeed, SaveOnInterrupt
 from drpose.calibrate import calibrate_after_training
 from drpose.checkpoint import load_checkpoint, save_checkpoint
@@ -69,6 +71,7 @@ def fit_stage(name: str, module: L.LightningModule, dm: L.LightningDataModule, c
     loggers = build_loggers(cfg, run_dir, name)
     callbacks = [ckpt_cb, EpochSeed(cfg.seed), SaveOnInterrupt(last)]
     callbacks += [instantiate(c) for c in (cfg.get("callbacks") or {}).values() if c is not None]
+    callbacks.append(DivergenceGuard(name))  # after the configured callbacks: it sees the batch they saw
     if loggers:
         callbacks.append(LearningRateMonitor(logging_interval="epoch"))
     trainer = build_trainer(cfg, run_dir, callbacks, max_epochs=max_epochs, loggers=loggers,
@@ -78,6 +81,10 @@ def fit_stage(name: str, module: L.LightningModule, dm: L.LightningDataModule, c
     except SIGTERMException:
         log.error("SIGTERM: stopped the %s stage cleanly; %s saved, resume with ckpt_path=%s", name, last, run_dir)
         raise SystemExit(143) from None
+    except TrainingDiverged as err:
+        kept = f"{last} holds the last finite state" if last.is_file() else "no checkpoint was written"
+        print(f"error: {err}; {kept}", file=sys.stderr, flush=True)
+        raise SystemExit(DIVERGED_EXIT) from None
     select = cfg.eval.get("select", "best") if validate else "last"
     chosen = Path(ckpt_cb.best_model_path) if select == "best" and ckpt_cb.best_model_path else last
     ckpt = load_checkpoint(chosen)

@@ -8,6 +8,7 @@ from pathlib import Path
 import lightning as L
 import torch
 
+from drpose.callbacks.divergence import weights_finite
 from drpose.seeds import epoch_seed
 
 log = logging.getLogger("drpose")
@@ -36,6 +37,10 @@ class SaveOnInterrupt(L.Callback):
 
     def on_exception(self, trainer: L.Trainer, pl_module: L.LightningModule, exception: BaseException) -> None:
         if trainer.global_step == 0:
+            return
+        if not weights_finite(pl_module):  # a diverged step: the last checkpoint written is the last finite state
+            log.error("training stopped (%s) with NaN/inf weights: %s is not overwritten", type(exception).__name__,
+                      self.path)
             return
         trainer.save_checkpoint(self.path, weights_only=False)
         log.warning("training interrupted (%s): saved %s; resume with ckpt_path=last", type(exception).__name__, self.path)
