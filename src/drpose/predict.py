@@ -5,7 +5,8 @@ Photos, videos and folders of images go through the 2D detector (BlazePose, :mod
 are. Output ``.npz`` (camera frame, millimetres, root-relative, Human3.6M-17 order in ``joint_names``), one
 entry per input frame: ``pose_3d`` (N, 17, 3) the refined pose, ``initial`` (N, 17, 3) the predictor's,
 ``hypotheses`` (N, H, 17, 3), ``spread`` (N, 17) mean distance of the hypotheses from their mean per joint
-(mm; 0 for H = 1), ``root`` (N, 3) the estimated camera-frame root (mm), ``valid`` (N,) and ``missing``
+(mm; 0 for H = 1), ``uncertainty`` (N, 17, only for H >= 2) the calibrated per-joint sigma in mm
+(docs/uncertainty.md), ``root`` (N, 3) the estimated camera-frame root (mm), ``valid`` (N,) and ``missing``
 (N, 17) from the missing-keypoint policy (docs/keypoints.md): invalid frames (no person found, too many
 missing joints) are still predicted, but flagged. ``keypoints_2d`` (N, 17, 2) pixels and ``scores`` (N, 17)
 are the 2D input in H36M-17 order before filling, ``image_size`` (N, 2) width and height, ``fps`` () the
@@ -28,6 +29,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 import drpose.config  # noqa: F401  (registers resolvers)
+from drpose.calibrate import joint_uncertainty
 from drpose.diffusion.reduction import aggregate_jpma, average
 from drpose.errors import UserError, reports_user_errors
 from drpose.eval import resolve_checkpoint
@@ -169,6 +171,8 @@ def predict(cfg: DictConfig) -> tuple[dict[str, np.ndarray], dict[str, float]]:
         "keypoints_2d": inp.xy.astype(np.float32), "scores": inp.conf.astype(np.float32),
         "image_size": inp.sizes.astype(np.int64), "fps": np.float64(inp.fps),
     }
+    if hyps.shape[1] >= 2:  # the checkpoint's calibration for this K applied to the spread (docs/uncertainty.md)
+        out["uncertainty"] = mm(joint_uncertainty(hyps, module.calibration, OmegaConf.to_container(cfg.sampler, resolve=True)))
     if inp.detections is not None:
         det = inp.detections
         out |= {"detected": det.detected, "landmarks_33": det.landmarks.astype(np.float32),
@@ -200,6 +204,11 @@ def write_outputs(out: dict[str, np.ndarray], cfg: DictConfig, run_dir: Path) ->
         vis.plot_poses_3d(initial=out["initial"][i] / 1000, refined=out["pose_3d"][i] / 1000,
                           hypotheses=out["hypotheses"][i] / 1000, title=f"frame {out['frame_ids'][i]}",
                           path=path.with_suffix(".png"))
+        if "uncertainty" in out:
+            from drpose.vis_uncertainty import plot_pose_uncertainty
+
+            plot_pose_uncertainty(out["pose_3d"][i], out["uncertainty"][i], path.with_name(f"{path.stem}_uncertainty.png"),
+                                  title=f"frame {out['frame_ids'][i]}: calibrated uncertainty")
     if cfg.animate:
         fps = float(out["fps"]) if np.isfinite(out["fps"]) else cfg.fps
         vis.animate_poses(out["pose_3d"] / 1000, path.with_suffix(".gif"), fps=fps)
