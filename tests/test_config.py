@@ -155,3 +155,15 @@ def test_nothing_in_src_or_conf_cites_the_spec():
             if p.is_file() and p.suffix in (".py", ".yaml", ".md", ".txt", ".json") and "egg-info" not in str(p)
             for i, line in enumerate(p.read_text(errors="replace").splitlines(), 1) if word.search(line)]
     assert hits == []
+
+
+def test_method_citations_name_existing_sections():
+    """Every ``docs/method.md#<section>`` cited in the repository is a heading of docs/method.md (GitHub slugs)."""
+    headings = [ln.lstrip("#").strip() for ln in (REPO / "docs" / "method.md").read_text().splitlines()
+                if ln.startswith("#")]
+    slugs = {re.sub(r"[^a-z0-9 -]", "", h.lower()).replace(" ", "-") for h in headings}
+    cited = {(str(p.relative_to(REPO)), m) for root in ("src", "conf", "tests", "docs") for p in (REPO / root).rglob("*")
+             if p.is_file() and p.suffix in (".py", ".yaml", ".md")
+             for m in re.findall(r"method\.md#([a-z0-9-]+)", p.read_text(errors="replace"))}
+    assert len(cited) > 40  # the citations exist at all
+    assert sorted(c for c in cited if c[1] not in slugs) == []
