@@ -1,0 +1,1 @@
+"""Exported samplers: the predictor and one DDIM step of the refiner as ONNX graphs, and their runner."""

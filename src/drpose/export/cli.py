@@ -1,0 +1,72 @@
+"""``drpose-export ckpt_path=... format=onnx``: write a checkpoint's sampler as graphs a runtime executes."""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import hydra
+import torch
+from omegaconf import DictConfig
+
+import drpose.config  # noqa: F401  (registers resolvers)
+from drpose.eval import resolve_checkpoint
+from drpose.export.graphs import export_onnx
+from drpose.export.onnx_runner import META_FILE, OnnxSampler
+from drpose.io import atomic_write_json
+from drpose.lit.drpose_module import DRPoseModule
+from drpose.locations import conf_dir
+from drpose.runner import load_drpose
+
+log = logging.getLogger("drpose")
+FORMATS: dict[str, Callable[..., dict[str, str]]] = {"onnx": export_onnx}
+
+
+def check_exported(module: DRPoseModule, folder: Path, poses: int, H: int = 2, K: int = 2) -> dict[str, Any]:
+    """Eager ``DRPoseModule.hypotheses`` against the exported runner on ``poses`` random 2D poses."""
+    x = 0.3 * torch.randn(poses, 17, 2, generator=torch.Generator().manual_seed(0))
+    ids = torch.arange(poses)
+    seed = int(module.test_sampler["seed"])
+    with torch.inference_mode():
+        initial = module.initial(x)
+        eager, _ = module.hypotheses({"pose_2d": x, "index": ids}, initial, H=H, K=K, flip=True, seed=seed,
+                                     precision="fp32")
+    runner = OnnxSampler(folder)
+    init_rt = runner.initial(x.numpy())
+    hyps = runner.hypotheses(x.numpy(), init_rt, ids.numpy(), H=H, K=K, eta=float(module.test_sampler["eta"]), seed=seed)
+    return {"poses": poses, "H": H, "K": K, "initial_max_abs_mm": float((torch.from_numpy(init_rt) - initial).abs().max()) * 1e3,
+            "hypotheses_max_abs_mm": float((torch.from_numpy(hyps) - eager).abs().max()) * 1e3}
+
+
+def export(cfg: DictConfig) -> dict[str, Any]:
+    """Export ``cfg.ckpt_path`` in ``cfg.format`` into ``cfg.out_dir``; returns the sampler.json content."""
+    if cfg.format not in FORMATS:
+        raise ValueError(f"format={cfg.format}: unknown export format; available: {sorted(FORMATS)}")
+    path = resolve_checkpoint(cfg.ckpt_path)
+    module, stored = load_drpose(path)
+    if module.refiner is None:
+        raise ValueError(f"ckpt_path={path}: a predictor-only checkpoint; the exported sampler needs a refiner")
+    folder = Path(cfg.out_dir or cfg.paths.output_dir)
+    files = FORMATS[cfg.format](module.predictor.eval(), module.refiner.eval(), folder, opset=int(cfg.opset))
+    meta = {"format": cfg.format, "checkpoint": str(path), "files": {k: Path(v).name for k, v in files.items()},
+            "diffusion": stored["diffusion"], "sampler": stored["sampler"], "predictor": stored["predictor"]["name"],
+            "refiner": stored["refiner"]["name"], "opset": int(cfg.opset), "torch": torch.__version__}
+    atomic_write_json(folder / META_FILE, meta)
+    if int(cfg.check_poses) > 0:
+        meta["check"] = check_exported(module, folder, int(cfg.check_poses))
+        atomic_write_json(folder / META_FILE, meta)
+        log.info("exported vs eager on %d poses: max difference %.2e mm", cfg.check_poses,
+                 meta["check"]["hypotheses_max_abs_mm"])
+    log.info("wrote %s into %s", ", ".join(Path(v).name for v in files.values()), folder)
+    return meta
+
+
+@hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="export")
+def main(cfg: DictConfig) -> None:
+    export(cfg)
+
+
+if __name__ == "__main__":
+    main()
