@@ -1,5 +1,5 @@
 # DRPose refiner: SGCT + PRM (docs/method.md#refiner), 1,113,002 parameters with these defaults.
-# Every key but `name` is an argument of drpose.models.sgct.SGCTRefiner. Execution settings keep the
+# Every key but `name` and `condition` is an argument of drpose.models.sgct.SGCTRefiner. Execution settings keep the
 # class defaults unless added, e.g. +refiner.inference_chunk=512 (rows per slice in eval mode, same result).
 name: sgct_prm
 dim: 96
@@ -11,3 +11,6 @@ prm: true
 prm_gate: xy           # xy as published; xyz gates all three coordinates
 prm_hidden: 1024
 prm_dropout: 0.5
+# Conditioning pose y_bar (not a model argument): flip_mean = 1/2 (f(x) + flip f(flip x)) in training and
+# both flip passes; paper = f(x) in training and the normal pass, f(flip x) in the mirrored one (public code).
+condition: flip_mean

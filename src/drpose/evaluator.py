@@ -3,8 +3,8 @@
 Result names (``results.json``): ``initial`` (the frozen predictor, flip TTA), ``p_agg`` (mean of the H
 hypotheses), ``j_agg`` (JPMA joint-wise reprojection with the ground-truth root trajectory, the
 evaluation protocol), ``oracle_p_best`` and ``oracle_j_best`` (best pose / best joint of H against the
-ground truth: ORACLE numbers, not achievable without the ground truth). Plain names are action-wise
-means (unweighted mean of the per-category means); ``_framewise`` names are the mean over all poses.
+ground truth: ORACLE numbers, not achievable without the ground truth). Plain names average as the
+dataset's literature does (:data:`PLAIN_AVERAGES`); ``_framewise`` names are the mean over all poses.
 Only the last sampling step is reported; ``per_step`` curves are labelled as such.
 """
 
@@ -22,6 +22,10 @@ from drpose.metrics.pose_error import PCKMetric, PoseErrorMetric
 from drpose.metrics.uncertainty import UncertaintyMetric
 
 INITIAL = "initial"
+# What the plain metric names average, as each dataset's literature does: "groups" = the unweighted mean of
+# the per-category means (Human3.6M, CMU: action-wise); "frames" = the mean over all poses (MPI-INF-3DHP),
+# with the per-sequence mean as ``*_seqwise``. ``*_framewise`` is the mean over all poses either way.
+PLAIN_AVERAGES = ("groups", "frames")
 REPORTED = "j_agg"  # the headline reduction, whose uncertainty is reported
 
 # Result name -> reduction of hypotheses (B, H, 17, 3) to poses (B, 17, 3), given the batch.
@@ -67,8 +71,12 @@ class PoseEvaluator(nn.Module):
         scene_names: list[str] | None = None,
         modes: tuple[str, ...] = tuple(REDUCERS),
         num_steps: int = 0,
+        plain_average: str = "groups",
     ) -> None:
         super().__init__()
+        if plain_average not in PLAIN_AVERAGES:
+            raise ValueError(f"plain_average={plain_average!r}: expected one of {list(PLAIN_AVERAGES)}")
+        self.plain_average = plain_average
         self.action_names = list(action_names)
         self.scene_names = list(scene_names or [])
         self.modes = modes
@@ -114,14 +122,20 @@ class PoseEvaluator(nn.Module):
                 err = mpjpe(pose, rep["pose_3d"]).view(b, k) * 1000.0
                 self.curves[name].update(err, action)
 
+    def _plain(self, key: str, by_group: Any, by_frame: Any) -> dict[str, Any]:
+        """The plain ``key`` (see PLAIN_AVERAGES), ``key_framewise``, and ``key_seqwise`` for frame-wise plain keys."""
+        if self.plain_average == "frames":
+            return {key: by_frame, f"{key}_framewise": by_frame, f"{key}_seqwise": by_group}
+        return {key: by_group, f"{key}_framewise": by_frame}
+
     def compute(self) -> tuple[dict[str, Any], list[dict[str, Any]]]:
         """Flat results and the per-action table (one row per action category)."""
         flat: dict[str, Any] = {}
         table: dict[str, dict[str, Any]] = {a: {"action": a} for a in self.action_names}
         for name, metric in self.errors.items():
             res = metric.compute()
-            for key in ("mpjpe", "p_mpjpe", "mpjpe_framewise", "p_mpjpe_framewise"):
-                flat[f"{name}/{key}"] = float(res[key])
+            for key in ("mpjpe", "p_mpjpe"):
+                flat.update(self._plain(f"{name}/{key}", float(res[key]), float(res[f"{key}_framewise"])))
             for action, row in res["per_group"].items():
                 table[action]["n"] = int(row["n"])
                 table[action][f"{name}/mpjpe"] = float(row["mpjpe"])
@@ -139,7 +153,6 @@ class PoseEvaluator(nn.Module):
                 flat[f"pck_{scene}"] = flat[f"{main}/pck_{scene}"]
         for name, curve in self.curves.items():
             res = curve.compute()
-            flat[f"per_step/{name}/mpjpe"] = res["mpjpe"]
-            flat[f"per_step/{name}/mpjpe_framewise"] = res["mpjpe_framewise"]
+            flat.update(self._plain(f"per_step/{name}/mpjpe", res["mpjpe"], res["mpjpe_framewise"]))
         rows = [r for r in table.values() if r.get("n", 0) > 0]
         return flat, rows

@@ -129,6 +129,8 @@ def _sequence_rows(path: str | Path, seq: str, entry: Any, index: int, stride: i
 class MPIINF3DHPDataModule(PoseDataModule):
     """3DHP test set (TS1..TS6 as ``test_subjects``) for cross-dataset evaluation; no train/val split."""
 
+    plain_average = "frames"  # plain */mpjpe: mean over frames, as the 3DHP literature; *_seqwise: over the six sequences
+
     def __init__(
         self,
         root: str | Path,

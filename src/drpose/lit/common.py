@@ -33,21 +33,61 @@ def build_optimizer(params, optim_cfg) -> tuple[torch.optim.Optimizer, torch.opt
     return opt, sched
 
 
+# The refiner's conditioning pose y_bar (``refiner.condition``) for the normal and the mirrored flip pass:
+# flip_mean: both passes get the flip-averaged predictor output m = 1/2 (f(x) + flip f(flip x)), the
+#            mirrored pass flip(m) (and training conditions on m);
+# paper:     the normal pass gets f(x), the mirrored pass f(flip x), training f(x) (the public code).
+CONDITIONS = ("flip_mean", "paper")
+# Checkpoints written before ``refiner.condition`` existed were all trained with flip_mean.
+CONDITION_OF_OLD_CHECKPOINTS = "flip_mean"
+
+
+def check_condition(condition: str) -> str:
+    if condition not in CONDITIONS:
+        raise ValueError(f"refiner.condition={condition!r}: expected one of {list(CONDITIONS)}")
+    return condition
+
+
+def predictor_passes(predictor: nn.Module, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """f(x) and f(flip x), both (B, 17, 3), from one predictor call on (2B, 17, 2)."""
+    plain, mirrored = predictor(torch.cat([x, flip_pose(x)])).chunk(2)
+    return plain, mirrored
+
+
+def flip_mean(plain: torch.Tensor, mirrored: torch.Tensor) -> torch.Tensor:
+    """Flip test-time augmentation of the predictor: 1/2 (f(x) + flip f(flip x)) (docs/method.md#training)."""
+    return 0.5 * (plain + flip_pose(mirrored))
+
+
+def conditioning(plain: torch.Tensor, mirrored: torch.Tensor, condition: str) -> tuple[torch.Tensor, torch.Tensor]:
+    """(y_bar of the normal pass, y_bar of the mirrored pass) from f(x) and f(flip x) (see CONDITIONS)."""
+    if check_condition(condition) == "paper":
+        return plain, mirrored
+    m = flip_mean(plain, mirrored)
+    return m, flip_pose(m)
+
+
 def predict_with_flip(predictor: nn.Module, x: torch.Tensor, flip: bool = True) -> torch.Tensor:
     """Predictor output with test-time flip: mean of f(x) and flip(f(flip(x))) (docs/method.md#training)."""
     if not flip:
         return predictor(x)
-    both = predictor(torch.cat([x, flip_pose(x)]))  # (2B, 17, 3)
-    a, b = both.chunk(2)
-    return 0.5 * (a + flip_pose(b))
+    return flip_mean(*predictor_passes(predictor, x))
 
 
 @torch.inference_mode()
-def predict_dataset(predictor: nn.Module, pose_2d: torch.Tensor, flip: bool = True, chunk: int = 8192) -> torch.Tensor:
-    """Frozen predictor over a whole split (chunked), for the per-dataset cache of initial poses."""
+def predict_dataset(predictor: nn.Module, pose_2d: torch.Tensor, chunk: int = 8192) -> tuple[torch.Tensor, torch.Tensor]:
+    """Frozen predictor over a whole split (chunked): f(x) and f(flip x), (N, 17, 3) each, for the
+    per-dataset caches of the initial and the conditioning poses."""
     was_training = predictor.training
     predictor.eval()
     device = next(predictor.parameters()).device
-    out = [predict_with_flip(predictor, pose_2d[i : i + chunk].to(device), flip).cpu() for i in range(0, len(pose_2d), chunk)]
+    plain, mirrored = [], []
+    for i in range(0, len(pose_2d), chunk):
+        a, b = predictor_passes(predictor, pose_2d[i : i + chunk].to(device))
+        plain.append(a.cpu())
+        mirrored.append(b.cpu())
     predictor.train(was_training)
-    return torch.cat(out) if out else pose_2d.new_zeros((0, pose_2d.shape[1], 3))
+    if not plain:
+        empty = pose_2d.new_zeros((0, pose_2d.shape[1], 3))
+        return empty, empty.clone()
+    return torch.cat(plain), torch.cat(mirrored)
