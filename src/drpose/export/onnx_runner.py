@@ -95,4 +95,5 @@ class OnnxSampler:
                                             "z": z})
                 y = y0_hat if st.t_next < 0 else y_next  # the last step returns y0_hat (samplers.sample_ddim)
             out[s0:s1] = y
-        return out - out[..., :1, :]
+        out[..., 0, :] = 0.0  # joint 0 set to zero, the other joints kept (DRPoseModule.hypotheses' root rule)
+        return out
