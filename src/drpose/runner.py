@@ -15,7 +15,9 @@ from omegaconf import DictConfig, OmegaConf
 from drpose.calibrate import uncertainty_results
 from drpose.checkpoint import AtomicCheckpointIO, load_checkpoint
 from drpose.io import atomic_write_json, write_csv
+from drpose.errors import UserError
 from drpose.lit.drpose_module import DRPoseModule
+from drpose.trust import check_targets
 
 log = logging.getLogger("drpose")
 
@@ -65,9 +67,10 @@ def build_trainer(cfg: DictConfig, run_dir: Path, callbacks: list[Any], max_epoc
 
 def module_cfg(ckpt: dict[str, Any], path: Path) -> dict[str, Any]:
     """The resolved config stored in a drpose checkpoint (exported or Lightning), in today's keys."""
-    cfg = ckpt.get("cfg") or (ckpt.get("hyper_parameters") or {}).get("cfg")
-    if not isinstance(cfg, dict) or "predictor" not in cfg:
-        raise ValueError(f"{path} is not a drpose checkpoint: it holds no resolved config ('cfg')")
+    hparams = ckpt.get("hyper_parameters")
+    cfg = ckpt.get("cfg") or (hparams.get("cfg") if isinstance(hparams, dict) else None)
+    if not isinstance(cfg, dict) or not isinstance(cfg.get("predictor"), dict):
+        raise UserError(f"{path} is not a drpose checkpoint: it holds no resolved config ('cfg')")
     return upgrade_stored_cfg(cfg)
 
 
@@ -88,7 +91,13 @@ def upgrade_stored_cfg(cfg: dict[str, Any]) -> dict[str, Any]:
 
 
 def load_state(module: torch.nn.Module, state: dict[str, torch.Tensor], path: Path, what: str) -> None:
-    """load_state_dict that reports exactly which keys and shapes differ."""
+    """load_state_dict that reports exactly which keys and shapes differ, refusing non-tensors and NaN/inf."""
+    odd = [repr(k) for k, v in state.items() if not isinstance(k, str) or not isinstance(v, torch.Tensor)]
+    if odd:
+        raise UserError(f"checkpoint {path}: state_dict entries {', '.join(odd[:5])} are not named tensors")
+    nonfinite = [k for k, v in state.items() if v.is_floating_point() and not torch.isfinite(v).all()]
+    if nonfinite:
+        raise UserError(f"checkpoint {path}: tensors {nonfinite[:5]} hold NaN/inf (a diverged run?)")
     own = module.state_dict()
     missing = sorted(set(own) - set(state))
     unexpected = sorted(set(state) - set(own))
@@ -99,7 +108,7 @@ def load_state(module: torch.nn.Module, state: dict[str, torch.Tensor], path: Pa
             return ", ".join(items[:8]) + (f" ... ({len(items)} in all)" if len(items) > 8 else "")
         parts = [f"missing keys: {show(missing)}" if missing else "", f"unexpected keys: {show(unexpected)}" if unexpected else "",
                  f"shape mismatches: {show(shapes)}" if shapes else ""]
-        raise ValueError(f"checkpoint {path} does not fit {what}: " + "; ".join(p for p in parts if p))
+        raise UserError(f"checkpoint {path} does not fit {what}: " + "; ".join(p for p in parts if p))
     module.load_state_dict(state)
 
 
@@ -107,15 +116,25 @@ def load_drpose(path: str | Path, cfg_overrides: dict[str, Any] | None = None) -
     """A DRPoseModule from an exported ``refiner.ckpt``/``predictor.ckpt`` or a Lightning checkpoint."""
     path = Path(path)
     ckpt = load_checkpoint(path)
-    cfg = module_cfg(ckpt, path)
-    kind = ckpt.get("kind") or (ckpt.get("hyper_parameters") or {}).get("kind")
-    if kind == "predictor":
-        cfg = {**cfg, "refiner": {"name": "none"}}
-    if cfg_overrides:
-        cfg = {**cfg, **cfg_overrides}
-    module = DRPoseModule(cfg)
+    if not isinstance(ckpt, dict) or not isinstance(ckpt.get("state_dict"), dict):
+        raise UserError(f"{path} is not a drpose checkpoint: expected a dict with a 'state_dict' of tensors")
+    check_targets(ckpt, path)  # before anything is built from the stored config
+    try:  # the stored config is data from the file: anything it fails to build is the file's fault
+        cfg = module_cfg(ckpt, path)
+        hparams = ckpt.get("hyper_parameters")
+        kind = ckpt.get("kind") or (hparams.get("kind") if isinstance(hparams, dict) else None)
+        if kind == "predictor":
+            cfg = {**cfg, "refiner": {"name": "none"}}
+        if cfg_overrides:
+            cfg = {**cfg, **cfg_overrides}
+        module = DRPoseModule(cfg)
+        what = f"predictor={cfg['predictor']['name']} refiner={cfg['refiner']['name']}"
+    except (KeyError, TypeError, ValueError, AttributeError) as err:
+        if isinstance(err, ValueError) and str(path) in str(err):
+            raise
+        raise UserError(f"checkpoint {path}: its stored config does not build a model "
+                         f"({type(err).__name__}: {err})") from err
     state = ckpt["state_dict"]
-    what = f"predictor={cfg['predictor']['name']} refiner={cfg['refiner']['name']}"
     if kind == "predictor":
         load_state(module.predictor, {k.removeprefix("predictor."): v for k, v in state.items()}, path, what)
     else:
