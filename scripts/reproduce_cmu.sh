@@ -1,66 +1,108 @@
 #!/usr/bin/env bash
-# make reproduce-cmu: train DC-GCT + SGCT-PRM on the CMU training subjects for each protocol (detected and
-# ground-truth 2D), select on the validation clips, evaluate the test subjects, run the Table 5 grid,
-# and copy the checkpoints to checkpoints/cmu/<protocol>/. TABLE4=1 adds the Table 4 ablation (HTNet, and
-# SGCT without the PRM). Tables land in docs/results/ (see docs/results.md), stage timings in
-# docs/results/reproduce_timing.csv.
+# make reproduce-cmu: the CMU benchmark from scratch (docs/results.md). For each protocol (PROTOCOLS:
+# detected and ground-truth 2D) and seed (SEEDS, default "1"; SEEDS="1 2 3" for mean ± sd): DC-GCT +
+# SGCT + PRM trained with experiment=cmu (the recipe is conf/experiment/cmu.yaml), then SGCT alone on the
+# same frozen predictor; every kept epoch is chosen on the validation clips. For the first seed only: its
+# checkpoints go to checkpoints/cmu/<protocol>/, the Table 5 grid runs on fixed test subsets, STOP=1 (the
+# default) chooses the DDIM stopping step on the validation clips (sampler.stop=fit) and reports K=100 both
+# at the last and at that step, and TABLE4=1 adds HTNet's Table 4 rows.
+# Every file goes to RESULTS (default docs/results); RESULTS/manifest.txt lists the files this invocation
+# wrote and `python -m drpose.results` builds RESULTS/tables.md from those alone (never from files of
+# earlier runs). Wall time of each stage: RESULTS/reproduce_timing.csv. SKIP_TRAIN=1 reuses the training
+# runs already in outputs/cmu/ (the manifest says so).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PY:-.venv/bin/python}
 PROTOCOLS=${PROTOCOLS:-"detector gt"}
+SEEDS=${SEEDS:-1}
 TABLE4=${TABLE4:-0}
+STOP=${STOP:-1}
+RESULTS=${RESULTS:-docs/results}
 # Table 5 on fixed, evenly spaced test subsets (stated in the tables): H=200 or K=100 cost 200x-20,000x
 # the refiner passes of H=1, K=1. H=1 is in both grids as the single-hypothesis reference.
 T5_LIMIT_K1=${T5_LIMIT_K1:-1000}
 T5_LIMIT_K100=${T5_LIMIT_K100:-32}
+STOP_VAL_LIMIT=${STOP_VAL_LIMIT:-64}  # validation poses of the stopping-step choice (evenly spaced)
 QUIET=(trainer.enable_progress_bar=false)
-mkdir -p docs/results
-timing=docs/results/reproduce_timing.csv
-[ -f "$timing" ] || echo "stage,seconds,finished" > "$timing"
+mkdir -p "$RESULTS"
+manifest=$RESULTS/manifest.txt
+timing=$RESULTS/reproduce_timing.csv
+dirty=$(git status --porcelain -- src conf scripts 2>/dev/null | head -1)
+{
+  echo "# scripts/reproduce_cmu.sh, started $(date -u +%FT%TZ) at commit $(git rev-parse --short HEAD 2>/dev/null || echo '?')${dirty:+ with uncommitted changes in src/, conf/ or scripts/}"
+  echo "# PROTOCOLS=$PROTOCOLS SEEDS=$SEEDS TABLE4=$TABLE4 STOP=$STOP SKIP_TRAIN=${SKIP_TRAIN:-0}"
+  echo "reproduce_timing.csv"
+} > "$manifest"
+echo "protocol,seed,run,stage,seconds,finished" > "$timing"
 
-stage() {  # stage <name> <command...>: run it and log its wall time
-  local name=$1 start=$SECONDS
-  shift
-  "$@"
-  echo "$name,$((SECONDS - start)),$(date -u +%FT%TZ)" >> "$timing"
+keep() {  # keep <file> <name>: copy a result into RESULTS and list it in the manifest
+  cp "$1" "$RESULTS/$2"
+  echo "$2" >> "$manifest"
 }
 
-train_run() {  # train_run <run dir> <overrides...>; SKIP_TRAIN=1 reuses the run already in <run dir>
-  local run=$1
-  shift
-  if [ "${SKIP_TRAIN:-0}" != 1 ]; then
+log_time() {  # log_time <protocol> <seed> <run> <stage> <seconds>
+  echo "$1,$2,$3,$4,$5,$(date -u +%FT%TZ)" >> "$timing"
+}
+
+train_run() {  # train_run <protocol> <seed> <run dir> <name> <overrides...>: train, keep results and validation
+  local kp=$1 seed=$2 run=$3 name=$4 start=$SECONDS
+  shift 4
+  if [ "${SKIP_TRAIN:-0}" = 1 ]; then
+    echo "# $name: the training run in $run was reused (SKIP_TRAIN=1), not made by this invocation" >> "$manifest"
+  else
     rm -rf "$run"
-    stage "train $run" $PY train.py experiment=cmu hydra.run.dir="$run" "${QUIET[@]}" "$@"
+    $PY train.py experiment=cmu data.keypoints="$kp" seed="$seed" hydra.run.dir="$run" "${QUIET[@]}" "$@"
+    $PY -m drpose.results --stage-times "$run" $((SECONDS - start)) | while IFS=, read -r st sec; do
+      log_time "$kp" "$seed" "$run" "$st" "$sec"
+    done
   fi
+  keep "$run/results.json" "$name.json"
+  $PY -m drpose.results --validation "$run" > "$RESULTS/${name}_val.csv"
+  echo "${name}_val.csv" >> "$manifest"
+}
+
+table5() {  # table5 <protocol> <K> <limit> <name> <overrides...>: one H sweep, its summary kept as <name>.csv
+  local kp=$1 k=$2 limit=$3 name=$4 sweep=multirun/table5/$4 start=$SECONDS
+  shift 4
+  rm -rf "$sweep"  # a sweep folder holds one sweep (earlier jobs are refused)
+  $PY eval.py -m experiment=table5 ckpt_path=checkpoints/cmu/$kp/refiner.ckpt sampler.K="$k" data.limit="$limit" \
+    sampler.H=1,10,200 hydra.sweep.dir="$sweep" eval.figures=0 "${QUIET[@]}" "$@"
+  keep "$sweep/summary.csv" "$name.csv"
+  log_time "$kp" "$seed" "$sweep" "table5" $((SECONDS - start))
 }
 
 for kp in $PROTOCOLS; do
-  run=outputs/cmu/$kp
-  train_run "$run" data.keypoints=$kp
-  mkdir -p checkpoints/cmu/$kp
-  cp "$run/checkpoints/predictor/predictor.ckpt" "$run/checkpoints/refiner/refiner.ckpt" checkpoints/cmu/$kp/
-  cp "$run/results.json" docs/results/cmu_${kp}_h1k1.json
-  cp "$run/per_action.csv" docs/results/cmu_${kp}_h1k1_per_action.csv
-  for spec in "1 $T5_LIMIT_K1" "100 $T5_LIMIT_K100"; do
-    set -- $spec
-    rm -rf multirun/table5/cmu_${kp}_K$1  # a sweep folder holds one sweep (earlier jobs are refused)
-    stage "table5 $kp K=$1" $PY eval.py -m experiment=table5 ckpt_path=checkpoints/cmu/$kp/refiner.ckpt \
-      sampler.K=$1 data.limit=$2 sampler.H=1,10,200 hydra.sweep.dir=multirun/table5/cmu_${kp}_K$1 \
-      eval.figures=0 "${QUIET[@]}"
-    cp multirun/table5/cmu_${kp}_K$1/summary.csv docs/results/cmu_${kp}_table5_K$1.csv
+  first=1
+  for seed in $SEEDS; do
+    run=outputs/cmu/${kp}_s$seed
+    train_run "$kp" "$seed" "$run" "cmu_${kp}_s${seed}_h1k1"
+    keep "$run/per_action.csv" "cmu_${kp}_s${seed}_h1k1_per_action.csv"
+    predictor="$PWD/$run/checkpoints/predictor/predictor.ckpt"
+    train_run "$kp" "$seed" "outputs/cmu/${kp}_s${seed}_sgct" "cmu_${kp}_s${seed}_sgct" refiner=sgct \
+      stages.predictor.ckpt="$predictor"
+    [ "$first" = 1 ] || continue
+    first=0
+    mkdir -p checkpoints/cmu/$kp
+    rm -f checkpoints/cmu/$kp/*.stop.json  # stopping steps of an earlier refiner.ckpt
+    cp "$run/checkpoints/predictor/predictor.ckpt" "$run/checkpoints/refiner/refiner.ckpt" checkpoints/cmu/$kp/
+    table5 "$kp" 1 "$T5_LIMIT_K1" "cmu_${kp}_table5_K1"
+    if [ "$STOP" = 1 ]; then
+      # The stopping step of every (H, K=100) on the validation clips, then applied to the test subset.
+      table5 "$kp" 100 "$STOP_VAL_LIMIT" "cmu_${kp}_val_stop_K100" eval.split=val sampler.stop=fit
+      keep checkpoints/cmu/$kp/refiner.stop.json "cmu_${kp}_refiner.stop.json"
+      table5 "$kp" 100 "$T5_LIMIT_K100" "cmu_${kp}_table5_K100" sampler.stop=val
+    else
+      table5 "$kp" 100 "$T5_LIMIT_K100" "cmu_${kp}_table5_K100"
+    fi
+    if [ "$TABLE4" = 1 ]; then
+      # HTNet with SGCT-PRM (both stages), then SGCT alone on its frozen predictor; refiner=none is the
+      # predictor of those runs. The DC-GCT rows are this seed's runs above.
+      htnet=outputs/cmu/${kp}_s${seed}_htnet_sgct_prm
+      train_run "$kp" "$seed" "$htnet" "cmu_${kp}_table4_htnet_sgct_prm" predictor=htnet
+      train_run "$kp" "$seed" "outputs/cmu/${kp}_s${seed}_htnet_sgct" "cmu_${kp}_table4_htnet_sgct" predictor=htnet \
+        refiner=sgct stages.predictor.ckpt="$PWD/$htnet/checkpoints/predictor/predictor.ckpt"
+    fi
   done
-  if [ "$TABLE4" = 1 ]; then
-    # HTNet with SGCT-PRM (both stages), then SGCT alone on each frozen predictor; refiner=none is the
-    # predictor of those runs.
-    train_run outputs/cmu/${kp}_htnet_sgct_prm data.keypoints=$kp predictor=htnet
-    cp outputs/cmu/${kp}_htnet_sgct_prm/results.json docs/results/cmu_${kp}_table4_htnet_sgct_prm.json
-    for p in dcgct htnet; do
-      ckpt=$run/checkpoints/predictor/predictor.ckpt
-      [ $p = htnet ] && ckpt=outputs/cmu/${kp}_htnet_sgct_prm/checkpoints/predictor/predictor.ckpt
-      train_run outputs/cmu/${kp}_${p}_sgct data.keypoints=$kp predictor=$p predictor.ckpt="$PWD/$ckpt" refiner=sgct
-      cp outputs/cmu/${kp}_${p}_sgct/results.json docs/results/cmu_${kp}_table4_${p}_sgct.json
-    done
-  fi
 done
-$PY -m drpose.results docs/results > docs/results/tables.md
-echo "tables: docs/results/tables.md; timings: $timing"
+$PY -m drpose.results "$RESULTS" > "$RESULTS/tables.md"
+echo "tables: $RESULTS/tables.md (from the files in $manifest); timings: $timing"

@@ -1,4 +1,4 @@
-# Multi-hypothesis DDIM refinement (docs/method.md#diffusion). Every key is a keyword argument of
+# Multi-hypothesis DDIM refinement (docs/method.md#diffusion). Every key but `stop` is a keyword argument of
 # drpose.diffusion.refine, so callers pass the group as `refine(..., **cfg.sampler)`.
 method: ddim        # the sampling algorithm: a name in drpose.diffusion.SAMPLERS
 H: 10               # hypotheses per sample (independent noises sharing x and y_bar)
@@ -8,3 +8,6 @@ flip: true          # flip test-time augmentation inside every step (2 refiner p
 seed: 0             # key of the counter-based noise (with the sample index, hypothesis and step)
 chunk_rows: 65536   # most rows per refiner call (both flip passes counted); bounds memory
 precision: fp32     # fp32 | bf16 (refiner under autocast, sampler state in fp32)
+# Which DDIM step is reported (drpose.stopping): last | fit (eval.split=val: choose, per reduction, the step
+# with the lowest validation MPJPE, stored in <ckpt>.stop.json) | val (test: add val_stop/* at that step).
+stop: last

@@ -57,7 +57,14 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
 
 @hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="eval")
 def main(cfg: DictConfig) -> float | None:
-    results = evaluate(cfg)
+    return objective(evaluate(cfg))
+
+
+def objective(results: dict[str, Any]) -> float | None:
+    """What eval.py returns to Hydra (an optimising sweeper minimises it): the J-Agg (or initial) MPJPE only
+    when the validation split was evaluated (eval.split=val); None for the test split."""
+    if results["split"] != "val":
+        return None
     return results.get("j_agg/mpjpe", results.get("initial/mpjpe"))
 
 

@@ -1,57 +1,146 @@
-"""Markdown tables of the CMU benchmark from the files ``make reproduce-cmu`` leaves in a folder:
-``python -m drpose.results docs/results`` (see docs/results.md)."""
+"""Markdown tables of the CMU benchmark from the files one ``make reproduce-cmu`` invocation wrote:
+``python -m drpose.results docs/results`` (see docs/results.md).
+
+The folder's ``manifest.txt`` (written afresh by scripts/reproduce_cmu.sh) lists the files of that
+invocation, and only those are read, so committed files of earlier runs never mix in; without a manifest
+every ``cmu_*`` file of the folder is read (said in the output). File names, per protocol ``kp``:
+``cmu_<kp>_s<seed>_h1k1.json`` (DC-GCT + SGCT + PRM), ``cmu_<kp>_s<seed>_sgct.json`` (SGCT on the same
+frozen predictor), ``cmu_<kp>_s<seed>_{h1k1,sgct}_val.csv`` (validation MPJPE of every epoch, the kept one
+marked), ``cmu_<kp>_table4_htnet_{sgct_prm,sgct}.json``, ``cmu_<kp>_table5_K<K>.csv``.
+Helpers for the script: ``--validation RUN_DIR`` prints a run's validation CSV, ``--stage-times RUN_DIR
+SECONDS`` its per-stage wall times.
+"""
 
 from __future__ import annotations
 
 import argparse
 import csv
 import json
+import re
+import statistics
 from pathlib import Path
 
 from drpose.tables import table4, table5
 
-MODES = (("initial", "initial predictor (DC-GCT)"), ("j_agg", "DRPose, refined"))
+PROTOCOLS = {"detector": "Detected 2D (headline)", "gt": "Ground-truth 2D"}
+HEADLINE = (("initial", "h1k1", "DC-GCT (initial predictor)", "predictor"),
+            ("j_agg", "sgct", "DC-GCT + SGCT", "refiner"),
+            ("j_agg", "h1k1", "DC-GCT + SGCT + PRM (DRPose)", "refiner"))
 
 
 def _f(v) -> str:
     return "" if v is None else f"{float(v):.1f}"
 
 
-def single_hypothesis(res: dict, label: str) -> str:
-    """Initial vs refined at H=1, K=1: action-wise mean (frame-wise in brackets)."""
-    lines = [f"**{label}**, H=1, K=1, {res['n_samples']} test poses:", "",
-             "| model | MPJPE | P-MPJPE |", "|---|---|---|"]
-    for mode, name in MODES:
-        if f"{mode}/mpjpe" in res:
-            lines.append(f"| {name} | {_f(res[f'{mode}/mpjpe'])} ({_f(res[f'{mode}/mpjpe_framewise'])}) | "
-                         f"{_f(res[f'{mode}/p_mpjpe'])} ({_f(res[f'{mode}/p_mpjpe_framewise'])}) |")
-    return "\n".join(lines) + "\n\nmm; action-wise mean over the test categories, frame-wise mean in brackets.\n"
+def mean_sd(values: list[float]) -> str:
+    """``mean ± sample standard deviation`` (one decimal), or the value alone for one seed."""
+    if not values:
+        return ""
+    if len(values) == 1:
+        return _f(values[0])
+    return f"{statistics.fmean(values):.1f} ± {statistics.stdev(values):.1f}"
 
 
-def per_category(path: Path) -> str:
-    rows = list(csv.DictReader(path.open()))
-    lines = ["| category | poses | initial MPJPE | refined MPJPE |", "|---|---|---|---|"]
-    for r in rows:
-        lines.append(f"| {r['action']} | {r['n']} | {_f(r.get('initial/mpjpe'))} | {_f(r.get('j_agg/mpjpe'))} |")
+class Files:
+    """The results files of one invocation (the manifest's), or of the whole folder."""
+
+    def __init__(self, folder: Path, manifest: Path | None = None) -> None:
+        self.folder = folder
+        manifest = manifest or (folder / "manifest.txt" if (folder / "manifest.txt").is_file() else None)
+        if manifest is not None:
+            lines = [ln.strip() for ln in manifest.read_text().splitlines()]
+            self.names = [ln for ln in lines if ln and not ln.startswith("#")]
+            self.notes = [ln[1:].strip() for ln in lines if ln.startswith("#")]
+            missing = [n for n in self.names if not (folder / n).is_file()]
+            if missing:
+                raise FileNotFoundError(f"{manifest} lists files that are not in {folder}: {missing}")
+            self.source = f"the files listed in {manifest}"
+        else:
+            self.names = sorted(p.name for p in folder.glob("cmu_*"))
+            self.notes = []
+            self.source = f"every cmu_* file in {folder} (no manifest.txt: they may come from several runs)"
+
+    def has(self, name: str) -> bool:
+        return name in self.names
+
+    def json(self, name: str) -> dict:
+        return json.loads((self.folder / name).read_text())
+
+    def rows(self, name: str) -> list[dict]:
+        with (self.folder / name).open() as f:
+            return list(csv.DictReader(f))
+
+    def seeds(self, kp: str) -> list[int]:
+        found = (re.fullmatch(rf"cmu_{kp}_s(\d+)_h1k1\.json", n) for n in self.names)
+        return sorted(int(m.group(1)) for m in found if m)
+
+
+def selected_val(files: Files, name: str, stage: str) -> float | None:
+    """The kept epoch's validation MPJPE of ``stage`` from a run's validation CSV."""
+    if not files.has(name):
+        return None
+    rows = [r for r in files.rows(name) if r["stage"] == stage and r["selected"] == "1"]
+    return float(rows[0]["val_mpjpe"]) if rows else None
+
+
+def headline(files: Files, kp: str) -> str:
+    """Initial, SGCT and SGCT + PRM at H=1, K=1 over the seeds: mean ± sd (frame-wise mean in brackets)."""
+    seeds = files.seeds(kp)
+    runs = {s: {r: files.json(f"cmu_{kp}_s{s}_{r}.json") for r in ("h1k1", "sgct") if files.has(f"cmu_{kp}_s{s}_{r}.json")}
+            for s in seeds}
+    for s, by in runs.items():
+        initial = {round(run["initial/mpjpe"], 9) for run in by.values()}
+        if len(initial) > 1:
+            raise ValueError(f"{files.folder}: seed {s} of protocol {kp}: the SGCT run has another initial predictor "
+                             f"than the SGCT + PRM run (initial MPJPE {sorted(initial)})")
+    n = files.json(f"cmu_{kp}_s{seeds[0]}_h1k1.json")["n_samples"]
+    lines = [f"H=1, K=1, {n} test poses, seeds {' '.join(map(str, seeds))}:", "",
+             "| model | MPJPE | P-MPJPE | validation MPJPE (selection) | seeds |", "|---|---|---|---|---|"]
+    per_seed: dict[str, dict[int, float]] = {}
+    for mode, run, label, stage in HEADLINE:
+        have = [s for s in seeds if run in runs[s]]
+        if not have:
+            continue
+        get = lambda key: [runs[s][run][key] for s in have]  # noqa: E731
+        val = [v for s in have if (v := selected_val(files, f"cmu_{kp}_s{s}_{run}_val.csv", stage)) is not None]
+        per_seed[label] = {s: runs[s][run][f"{mode}/mpjpe"] for s in have}
+        lines.append(f"| {label} | {mean_sd(get(f'{mode}/mpjpe'))} ({mean_sd(get(f'{mode}/mpjpe_framewise'))}) | "
+                     f"{mean_sd(get(f'{mode}/p_mpjpe'))} ({mean_sd(get(f'{mode}/p_mpjpe_framewise'))}) | "
+                     f"{mean_sd(val)} | {len(have)} |")
+    lines += ["", "mm; action-wise mean over the test categories, frame-wise mean in brackets; mean ± sample "
+              "standard deviation over the seeds. Validation: the kept epoch's val/mpjpe (cmu_<kp>_s<seed>*_val.csv).", ""]
+    if len(seeds) > 1:
+        lines += ["Paired differences over the seeds (same seed, same frozen predictor), MPJPE:", "",
+                  "| difference | per seed | mean ± sd |", "|---|---|---|"]
+        labels = [h[2] for h in HEADLINE]
+        for a, b in ((labels[1], labels[0]), (labels[2], labels[0]), (labels[2], labels[1])):
+            common = sorted(set(per_seed.get(a, {})) & set(per_seed.get(b, {})))
+            if len(common) > 1:
+                d = [per_seed[a][s] - per_seed[b][s] for s in common]
+                lines.append(f"| {a} − {b} | {' '.join(f'{v:+.1f}' for v in d)} | {mean_sd(d)} |")
+        lines.append("")
     return "\n".join(lines) + "\n"
 
 
-# Table 4 cells: (predictor, refiner) -> the results file ``cmu_<protocol>_<name>.json`` of its run.
-TABLE4_RUNS = {("dcgct", "sgct_prm"): "h1k1", ("dcgct", "sgct"): "table4_dcgct_sgct",
-               ("htnet", "sgct_prm"): "table4_htnet_sgct_prm", ("htnet", "sgct"): "table4_htnet_sgct"}
+def per_category(files: Files, kp: str, seed: int) -> str:
+    rows = files.rows(f"cmu_{kp}_s{seed}_h1k1_per_action.csv")
+    lines = [f"Per category (seed {seed}):", "", "| category | poses | initial MPJPE | refined MPJPE |", "|---|---|---|---|"]
+    lines += [f"| {r['action']} | {r['n']} | {_f(r.get('initial/mpjpe'))} | {_f(r.get('j_agg/mpjpe'))} |" for r in rows]
+    return "\n".join(lines) + "\n"
 
 
-def ablation_rows(folder: Path, kp: str) -> list[dict]:
+def ablation_rows(files: Files, kp: str, seed: int) -> list[dict]:
     """Table 4 rows; refiner=none is the frozen predictor of that predictor's runs (the same in each)."""
+    sources = {("dcgct", "sgct_prm"): f"cmu_{kp}_s{seed}_h1k1.json", ("dcgct", "sgct"): f"cmu_{kp}_s{seed}_sgct.json",
+               ("htnet", "sgct_prm"): f"cmu_{kp}_table4_htnet_sgct_prm.json", ("htnet", "sgct"): f"cmu_{kp}_table4_htnet_sgct.json"}
     rows = []
     for pred in ("dcgct", "htnet"):
-        found = {ref: json.loads(path.read_text()) for ref in ("sgct", "sgct_prm")
-                 if (path := folder / f"cmu_{kp}_{TABLE4_RUNS[(pred, ref)]}.json").is_file()}
+        found = {ref: files.json(sources[(pred, ref)]) for ref in ("sgct", "sgct_prm") if files.has(sources[(pred, ref)])}
         if not found:
             continue
         initial = {run["initial/mpjpe"] for run in found.values()}
         if max(initial) - min(initial) > 1e-6:
-            raise ValueError(f"{folder}: the {pred} runs of protocol {kp} have different initial predictors "
+            raise ValueError(f"{files.folder}: the {pred} runs of protocol {kp} have different initial predictors "
                              f"(initial MPJPE {sorted(initial)}); Table 4 needs one frozen predictor per row group")
         first = next(iter(found.values()))
         rows.append({"predictor": pred, "refiner": "none", "initial/mpjpe": first["initial/mpjpe"],
@@ -60,28 +149,77 @@ def ablation_rows(folder: Path, kp: str) -> list[dict]:
     return rows
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m drpose.results", description=__doc__)
-    parser.add_argument("folder")
-    folder = Path(parser.parse_args(argv).folder)
-    out = []
-    for kp in ("detector", "gt"):
-        single = folder / f"cmu_{kp}_h1k1.json"
-        if not single.is_file():
+def timing(files: Files) -> str:
+    if not files.has("reproduce_timing.csv"):
+        return ""
+    rows = files.rows("reproduce_timing.csv")
+    lines = ["Wall time of each stage (reproduce_timing.csv):", "", "| protocol | seed | run | stage | minutes |",
+             "|---|---|---|---|---|"]
+    lines += [f"| {r['protocol']} | {r['seed']} | {r['run']} | {r['stage']} | {float(r['seconds']) / 60:.1f} |" for r in rows]
+    return "\n".join(lines) + "\n"
+
+
+def tables(files: Files) -> str:
+    out = [f"Built from {files.source}.", *(f"- {n}" for n in files.notes), ""]
+    for kp, label in PROTOCOLS.items():
+        seeds = files.seeds(kp)
+        if not seeds:
             continue
-        label = {"detector": "Detected 2D (headline)", "gt": "Ground-truth 2D"}[kp]
-        out += [f"## {label}", "", single_hypothesis(json.loads(single.read_text()), label),
-                per_category(folder / f"cmu_{kp}_h1k1_per_action.csv")]
-        ablation = ablation_rows(folder, kp)
-        if len(ablation) > 2:  # more than DC-GCT with SGCT-PRM alone
-            out += [f"Table 4 ablation ({label}), H=1, K=1, full test set:", "", table4(ablation)]
+        out += [f"## {label}", "", headline(files, kp), per_category(files, kp, seeds[0])]
+        ablation = ablation_rows(files, kp, seeds[0])
+        if any(r["predictor"] == "htnet" for r in ablation):
+            out += [f"Table 4 ablation ({label}), H=1, K=1, full test set, seed {seeds[0]}:", "", table4(ablation)]
         for k in (1, 100):
-            grid = folder / f"cmu_{kp}_table5_K{k}.csv"
-            if grid.is_file():
-                rows = list(csv.DictReader(grid.open()))
+            name = f"cmu_{kp}_table5_K{k}.csv"
+            if files.has(name):
+                rows = files.rows(name)
                 n = rows[0].get("n_samples", "?") if rows else "?"
-                out += [f"Table 5, K={k}, on {n} evenly spaced test poses (fixed subset):", "", table5(rows)]
-    print("\n".join(out))
+                out += [f"Table 5, K={k}, on {n} evenly spaced test poses (fixed subset), seed {seeds[0]}:", "", table5(rows)]
+    out.append(timing(files))
+    return "\n".join(out)
+
+
+def validation_csv(run_dir: Path) -> str:
+    """stage,epoch,val_mpjpe,selected rows from a run's csv/<stage>/metrics.csv and results.json."""
+    selection = json.loads((run_dir / "results.json").read_text()).get("selection", {})
+    lines = ["stage,epoch,val_mpjpe,selected"]
+    for stage in ("predictor", "refiner"):
+        path = run_dir / "csv" / stage / "metrics.csv"
+        if not path.is_file():
+            continue
+        kept = (selection.get(stage) or {}).get("epoch")
+        with path.open() as f:
+            for r in csv.DictReader(f):
+                if r.get("val/mpjpe"):
+                    epoch = int(r["epoch"]) + 1  # Lightning counts from 0
+                    lines.append(f"{stage},{epoch},{float(r['val/mpjpe']):.4f},{int(epoch == kept)}")
+    return "\n".join(lines) + "\n"
+
+
+def stage_times(run_dir: Path, total: float) -> str:
+    """stage,seconds rows: each trained stage (results.json) and the rest (data, test, export)."""
+    wall = json.loads((run_dir / "results.json").read_text()).get("training_wall_time_s", {})
+    rows = [(k, v) for k, v in wall.items() if v is not None]
+    rows.append(("test and setup", round(total - sum(v for _, v in rows), 1)))
+    return "".join(f"{k},{v}\n" for k, v in rows)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m drpose.results", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("folder", nargs="?", help="results folder (tables)")
+    parser.add_argument("--manifest", type=Path, default=None, help="file list (default <folder>/manifest.txt)")
+    parser.add_argument("--validation", type=Path, metavar="RUN_DIR", help="print a run's validation CSV")
+    parser.add_argument("--stage-times", nargs=2, metavar=("RUN_DIR", "SECONDS"), help="print per-stage wall times")
+    args = parser.parse_args(argv)
+    if args.validation:
+        print(validation_csv(args.validation), end="")
+    elif args.stage_times:
+        print(stage_times(Path(args.stage_times[0]), float(args.stage_times[1])), end="")
+    elif args.folder:
+        print(tables(Files(Path(args.folder), args.manifest)))
+    else:
+        parser.error("give a results folder, --validation RUN_DIR or --stage-times RUN_DIR SECONDS")
     return 0
 
 

@@ -36,7 +36,16 @@ def table5(rows: list[dict[str, str]], metric: str = "mpjpe") -> str:
              ("oracle: best pose of H (P-Best)", "oracle_p_best"), ("oracle: best joint of H (J-Best)", "oracle_j_best")]
     for label, mode in names:
         lines.append(f"| {label} | " + " | ".join(_num(by[g].get(f"{mode}/{metric}")) for g in grid) + " |")
-    return "\n".join(lines) + f"\n\n{metric.upper().replace('_', '-')} in mm, action-wise mean, last sampling step; oracle rows use the ground truth.\n"
+    note = "last sampling step"
+    stopped = [m for _, m in names[:2] if any(f"val_stop/{m}/{metric}" in r for r in rows)]
+    for label, mode in [n for n in names[:2] if n[1] in stopped]:
+        cells = [f"{_num(by[g].get(f'val_stop/{mode}/{metric}'))} (step {by[g].get(f'val_stop/{mode}/step') or '?'})"
+                 if by[g].get(f"val_stop/{mode}/{metric}") not in (None, "") else "" for g in grid]
+        lines.append(f"| {label}, step chosen on validation | " + " | ".join(cells) + " |")
+    if stopped:
+        note += ("; 'step chosen on validation': the DDIM step with the lowest validation MPJPE "
+                 "(sampler.stop=fit on eval.split=val), applied unchanged to these test poses")
+    return "\n".join(lines) + f"\n\n{metric.upper().replace('_', '-')} in mm, action-wise mean, {note}; oracle rows use the ground truth.\n"
 
 
 def table4(rows: list[dict[str, str]]) -> str:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import logging
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -25,6 +26,7 @@ from drpose.lit.predictor_module import PredictorModule
 from drpose.locations import conf_dir
 from drpose.runner import build_loggers, build_trainer, load_drpose, run_test, to_dict
 
+from drpose.selection import read_selection, stage_selection
 log = logging.getLogger("drpose")
 
 
@@ -90,7 +92,11 @@ def fit_stage(name: str, module: L.LightningModule, dm: L.LightningDataModule, c
     ckpt = load_checkpoint(chosen)
     score = ckpt_cb.best_model_score
     return {"state_dict": ckpt["state_dict"], "epoch": ckpt.get("epoch"), "selected": f"{select} ({chosen.name})",
-            "best_val_mpjpe": float(score) if score is not None else None}
+    val = score if select == "best" else trainer.callback_metrics.get("val/mpjpe") if validate else None
+    # best.ckpt stores its epoch's 0-based index; the last epoch is the number of epochs trained.
+    epoch = ckpt["epoch"] + 1 if select == "best" and chosen != last else trainer.current_epoch
+    selection = stage_selection(select, validate, epoch, max_epochs, None if val is None else float(val))
+            "best_val_mpjpe": float(score) if score is not None else None, "selection": selection}
 
 
 def export(path: Path, kind: str, cfg: dict[str, Any], info: dict[str, Any]) -> None:
@@ -100,7 +106,11 @@ def export(path: Path, kind: str, cfg: dict[str, Any], info: dict[str, Any]) -> 
 
 def train(cfg: DictConfig) -> dict[str, Any]:
     run_dir, resuming = resolve_run_dir(cfg)
+    if cfg.sampler.get("stop", "last") != "last":
+        raise ValueError("train.py evaluates the last sampling step (sampler.stop=last); choose the step on the "
+                         "validation split afterwards: python eval.py ckpt_path=<refiner.ckpt> eval.split=val sampler.stop=fit")
     L.seed_everything(cfg.seed, workers=True)
+    wall: dict[str, float | None] = {"predictor": None, "refiner": None}  # seconds of each trained stage
     cfgd = to_dict(cfg)
     dm = instantiate(cfg.data)
     ck = run_dir / "checkpoints"
@@ -108,16 +118,18 @@ def train(cfg: DictConfig) -> dict[str, Any]:
 
     # Stage 1: the predictor (or the one given by stages.predictor.ckpt).
     if cfg.stages.predictor.get("ckpt"):
-        src = Path(cfg.stages.predictor.ckpt)
+        src = pred_source = Path(cfg.stages.predictor.ckpt)
         pmodule, _ = load_drpose(src)
         pred_state = {f"predictor.{k}": v for k, v in pmodule.predictor.state_dict().items()}
         log.info("stage 1 skipped: predictor from %s", src)
     elif resuming and pred_export.is_file():
-        pred_state = load_checkpoint(pred_export)["state_dict"]
+        pred_state, pred_source = load_checkpoint(pred_export)["state_dict"], pred_export
         log.info("stage 1 already done: %s", pred_export)
     else:
         info = fit_stage("predictor", PredictorModule(cfgd), dm, cfg, run_dir, cfg.stages.predictor.max_epochs, resuming)
+        start, pred_source = time.monotonic(), pred_export
         export(pred_export, "predictor", cfgd, info)
+        wall["predictor"] = round(time.monotonic() - start, 1)
         pred_state = info["state_dict"]
         log.info("stage 1 done: %s (%s, val MPJPE %s mm)", pred_export, info["selected"], info["best_val_mpjpe"])
     final = pred_export
@@ -127,20 +139,30 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     module.predictor.load_state_dict({k.removeprefix("predictor."): v for k, v in pred_state.items()})
     if cfg.refiner.name != NO_REFINER:
         info = fit_stage("refiner", module, dm, cfg, run_dir, cfg.stages.refiner.max_epochs, resuming)
+        start = time.monotonic()
         final = ck / "refiner" / "refiner.ckpt"
-        export(final, "drpose", cfgd, info)
+        wall["refiner"] = round(time.monotonic() - start, 1)
+        export(final, "drpose", cfgd, {**info, "predictor_selection": read_selection(pred_source).get("predictor")})
         calibrate_after_training(final, cfg, run_dir)  # the spread's scale, on the validation split only
         module.load_state_dict(info["state_dict"])
         log.info("stage 2 done: %s (%s, val MPJPE %s mm)", final, info["selected"], info["best_val_mpjpe"])
 
     module, _ = load_drpose(final)  # exactly what eval.py will load
-    return run_test(module, dm, cfg, run_dir, extra={"checkpoint": str(final), "data": cfgd["data"]})
+    extra = {"checkpoint": str(final), "data": cfgd["data"], "training_wall_time_s": wall}
+    return run_test(module, dm, cfg, run_dir, extra=extra)
 
 
 @hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="train")
 def main(cfg: DictConfig) -> float | None:
-    results = train(cfg)
-    return results.get("j_agg/mpjpe", results.get("initial/mpjpe"))
+    return objective(train(cfg))
+
+
+def objective(results: dict[str, Any]) -> float | None:
+    """What train.py returns to Hydra (an optimising sweeper minimises it): the validation MPJPE of the last
+    trained stage's kept epoch, None without a validation split; never a test-set number."""
+    selection = results["selection"]
+    stage = selection.get("refiner") or selection.get("predictor") or {}
+    return stage.get("val_mpjpe")
 
 
 if __name__ == "__main__":
