@@ -14,12 +14,17 @@ from omegaconf import DictConfig, OmegaConf
 
 from drpose.calibrate import uncertainty_results
 from drpose.checkpoint import AtomicCheckpointIO, load_checkpoint
-from drpose.io import atomic_write_json, write_csv
 from drpose.errors import UserError
+from drpose.io import atomic_write_json, write_csv
 from drpose.lit.drpose_module import DRPoseModule
 from drpose.trust import check_targets
+from drpose.selection import read_selection
+from drpose.stopping import check_stop, stop_results
 
 log = logging.getLogger("drpose")
+AVERAGING = {"groups": "plain keys: action-wise (mean of per-category means); *_framewise: mean over poses",
+             "frames": "plain keys: mean over poses (frames); *_seqwise: mean of the per-sequence means; "
+                       "*_framewise: mean over poses"}
 
 
 def to_dict(cfg: DictConfig) -> dict[str, Any]:
@@ -148,11 +153,12 @@ def run_test(module: DRPoseModule, datamodule: L.LightningDataModule, cfg: DictC
     """Evaluate the test split (or ``eval.split``) as eval.py does; write results.json, per_action.csv, figures."""
     split = str(cfg.eval.get("split", "test"))
     if split not in ("test", "val") or not datamodule.has_split(split):
-        raise ValueError(f"eval.split={split}: expected test, or val for a dataset with a validation split "
+        raise UserError(f"eval.split={split}: expected test, or val for a dataset with a validation split "
                          f"({type(datamodule).__name__} has val: {datamodule.has_split('val')})")
     datamodule.eval_split = split
     module.test_sampler = OmegaConf.to_container(cfg.sampler, resolve=True)
-    module.per_step = bool(cfg.eval.get("per_step", False))
+    stop = check_stop(str(cfg.sampler.get("stop", "last")), split) if module.refiner is not None else "last"
+    module.per_step = bool(cfg.eval.get("per_step", False)) or stop != "last"  # the stop choice reads the curves
     module.cfg = {**module.cfg, "eval": OmegaConf.to_container(cfg.eval, resolve=True)}
     loggers = build_loggers(cfg, run_dir, "test")
     trainer = build_trainer(cfg, run_dir, callbacks=[], max_epochs=1, loggers=loggers)
@@ -167,12 +173,16 @@ def run_test(module: DRPoseModule, datamodule: L.LightningDataModule, cfg: DictC
         "K": int(cfg.sampler.K) if module.refiner is not None else None,
         "n_samples": len(arrays),
         "n_actions": len(table),
-        "averaging": "plain keys: action-wise (mean of per-category means); *_framewise: mean over poses",
+        "averaging": AVERAGING[datamodule.plain_average],
         "reported_step": "last sampling step (no selection on the test set)",
         "oracle_keys": "oracle_* use the ground truth to pick hypotheses: upper bounds, not deployable",
+        "selection": read_selection(extra["checkpoint"]),
         **extra,
     }
+    if stop == "val":
+        results["reported_step"] += "; val_stop/*: the step chosen on the validation split (sampler.stop=val)"
     if trainer.is_global_zero:
+        results.update(stop_results(stop, results, extra["checkpoint"], module.test_sampler))
         atomic_write_json(run_dir / "results.json", results)
         write_csv(run_dir / "per_action.csv", table)
         save_figures(module.figure_samples, run_dir / "figures", loggers)

@@ -17,6 +17,7 @@ from lightning.pytorch.utilities.exceptions import SIGTERMException
 from omegaconf import DictConfig
 
 import drpose.config  # noqa: F401  (registers resolvers)
+from drpose.errors import reports_user_errors
 from drpose.callbacks.divergence import DIVERGED_EXIT, DivergenceGuard, TrainingDiverged
 from drpose.callbacks.training import EpochSeed, SaveOnInterrupt
 from drpose.calibrate import calibrate_after_training
@@ -25,8 +26,8 @@ from drpose.lit.drpose_module import NO_REFINER, DRPoseModule
 from drpose.lit.predictor_module import PredictorModule
 from drpose.locations import conf_dir
 from drpose.runner import build_loggers, build_trainer, load_drpose, run_test, to_dict
-
 from drpose.selection import read_selection, stage_selection
+
 log = logging.getLogger("drpose")
 
 
@@ -91,11 +92,11 @@ def fit_stage(name: str, module: L.LightningModule, dm: L.LightningDataModule, c
     chosen = Path(ckpt_cb.best_model_path) if select == "best" and ckpt_cb.best_model_path else last
     ckpt = load_checkpoint(chosen)
     score = ckpt_cb.best_model_score
-    return {"state_dict": ckpt["state_dict"], "epoch": ckpt.get("epoch"), "selected": f"{select} ({chosen.name})",
     val = score if select == "best" else trainer.callback_metrics.get("val/mpjpe") if validate else None
     # best.ckpt stores its epoch's 0-based index; the last epoch is the number of epochs trained.
     epoch = ckpt["epoch"] + 1 if select == "best" and chosen != last else trainer.current_epoch
     selection = stage_selection(select, validate, epoch, max_epochs, None if val is None else float(val))
+    return {"state_dict": ckpt["state_dict"], "epoch": ckpt.get("epoch"), "selected": f"{select} ({chosen.name})",
             "best_val_mpjpe": float(score) if score is not None else None, "selection": selection}
 
 
@@ -105,12 +106,12 @@ def export(path: Path, kind: str, cfg: dict[str, Any], info: dict[str, Any]) -> 
 
 
 def train(cfg: DictConfig) -> dict[str, Any]:
-    run_dir, resuming = resolve_run_dir(cfg)
     if cfg.sampler.get("stop", "last") != "last":
         raise ValueError("train.py evaluates the last sampling step (sampler.stop=last); choose the step on the "
                          "validation split afterwards: python eval.py ckpt_path=<refiner.ckpt> eval.split=val sampler.stop=fit")
-    L.seed_everything(cfg.seed, workers=True)
+    run_dir, resuming = resolve_run_dir(cfg)
     wall: dict[str, float | None] = {"predictor": None, "refiner": None}  # seconds of each trained stage
+    L.seed_everything(cfg.seed, workers=True)
     cfgd = to_dict(cfg)
     dm = instantiate(cfg.data)
     ck = run_dir / "checkpoints"
@@ -126,10 +127,10 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         pred_state, pred_source = load_checkpoint(pred_export)["state_dict"], pred_export
         log.info("stage 1 already done: %s", pred_export)
     else:
-        info = fit_stage("predictor", PredictorModule(cfgd), dm, cfg, run_dir, cfg.stages.predictor.max_epochs, resuming)
         start, pred_source = time.monotonic(), pred_export
-        export(pred_export, "predictor", cfgd, info)
+        info = fit_stage("predictor", PredictorModule(cfgd), dm, cfg, run_dir, cfg.stages.predictor.max_epochs, resuming)
         wall["predictor"] = round(time.monotonic() - start, 1)
+        export(pred_export, "predictor", cfgd, info)
         pred_state = info["state_dict"]
         log.info("stage 1 done: %s (%s, val MPJPE %s mm)", pred_export, info["selected"], info["best_val_mpjpe"])
     final = pred_export
@@ -138,10 +139,10 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     module = DRPoseModule(cfgd)
     module.predictor.load_state_dict({k.removeprefix("predictor."): v for k, v in pred_state.items()})
     if cfg.refiner.name != NO_REFINER:
-        info = fit_stage("refiner", module, dm, cfg, run_dir, cfg.stages.refiner.max_epochs, resuming)
         start = time.monotonic()
-        final = ck / "refiner" / "refiner.ckpt"
+        info = fit_stage("refiner", module, dm, cfg, run_dir, cfg.stages.refiner.max_epochs, resuming)
         wall["refiner"] = round(time.monotonic() - start, 1)
+        final = ck / "refiner" / "refiner.ckpt"
         export(final, "drpose", cfgd, {**info, "predictor_selection": read_selection(pred_source).get("predictor")})
         calibrate_after_training(final, cfg, run_dir)  # the spread's scale, on the validation split only
         module.load_state_dict(info["state_dict"])
@@ -153,6 +154,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
 
 
 @hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="train")
+@reports_user_errors
 def main(cfg: DictConfig) -> float | None:
     return objective(train(cfg))
 
