@@ -12,6 +12,7 @@ H=10 and H=200).
 
 from __future__ import annotations
 
+import copy
 import warnings
 from collections.abc import Callable
 from typing import Any
@@ -39,18 +40,24 @@ class _FlipTTADenoiser:
         self.x = x  # one 2D pose per group of rows: (n / group, 17, 2), or (2n / group, 17, 2) with flip
         self.group = () if group == 1 else (group,)  # refiners without ``accepts_group`` get per-row x
         self.flip = flip
-        self.bf16 = bf16
+        # Refiners that cast their inputs to their weights' dtype come as a bf16 copy (refine): no autocast.
+        self.autocast = bf16 and not getattr(refiner, "casts_inputs", False)
 
     def __call__(self, y_t: torch.Tensor, t: int) -> torch.Tensor:
         n = y_t.shape[0]
         y_in = torch.cat([y_t, flip_pose(y_t)]) if self.flip else y_t  # (2n, 17, 3) with flip
         t_rows = torch.full((self.x.shape[0],), t, dtype=torch.int64, device=y_t.device)
-        with torch.autocast(device_type=y_t.device.type, dtype=torch.bfloat16, enabled=self.bf16):
+        with torch.autocast(device_type=y_t.device.type, dtype=torch.bfloat16, enabled=self.autocast):
             out = self.refiner(y_in, self.y_bar, self.x, t_rows, *self.group)
         out = out.float()  # the sampler state stays fp32
         if self.flip:
             out = 0.5 * (out[:n] + flip_pose(out[n:]))  # un-flip the mirrored pass and average
         return out
+
+
+def bf16_copy(refiner: nn.Module) -> nn.Module:
+    """A copy of ``refiner`` with bf16 parameters and buffers (the original is untouched)."""
+    return copy.deepcopy(refiner).to(torch.bfloat16)
 
 
 def _check_inputs(
@@ -112,7 +119,8 @@ def refine(
     ``sample_ids`` (B,) int64 key the noise (pass dataset row indices for batch-independent results;
     default 0..B-1). ``chunk_rows`` bounds the rows of one refiner call (both flip passes included).
     ``y_bar_flipped``: the predictor's output for the flipped 2D, used by the mirrored pass;
-    default ``flip_pose(y_bar)``. ``precision="bf16"`` runs the refiner under autocast, state in fp32.
+    default ``flip_pose(y_bar)``. ``precision="bf16"``: a bf16 copy of refiners with ``casts_inputs`` (bf16 end
+    to end), others under autocast; the sampler state stays fp32.
     ``callback`` gets the sampler's per-step dict plus ``chunk``, ``chunks`` and ``rows`` (start, end).
     """
     sample_ids = _check_inputs(x, y_bar, sample_ids, y_bar_flipped)
@@ -126,6 +134,8 @@ def refine(
     sample_fn = _get_sampler(method)
     grid = diffusion.ddim_grid(K)
     _warn_if_training(refiner)
+    if precision == "bf16" and getattr(refiner, "casts_inputs", False):
+        refiner = bf16_copy(refiner)  # weights cast once per call, activations bf16 end to end
 
     with torch.inference_mode():
         device = x.device

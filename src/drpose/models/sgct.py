@@ -58,7 +58,7 @@ class GraphFeedForward(nn.Module):
         self.fc2 = nn.Linear(hidden, dim)
 
     def forward(self, x: Tensor) -> Tensor:  # (J, B, C)
-        lap = sym_normalize(self.adjacency)
+        lap = sym_normalize(self.adjacency.float()).to(x.dtype)  # normalised in fp32, also under bf16 weights
         h = F.relu(self.fc1(mix_joints(x, lap)))  # (J, B, hidden)
         # fc2(L h) == L (h W2^T) + b2: mix after the projection, on the narrower side.
         return mix_joints(F.linear(h, self.fc2.weight), lap).add_(self.fc2.bias)
@@ -124,6 +124,7 @@ class SGCTRefiner(nn.Module):
     """
 
     accepts_group = True  # drpose.diffusion.refine passes group=H
+    casts_inputs = True  # inputs follow the weights' dtype: refine's bf16 runs a bf16 copy of the model
 
     def __init__(
         self,
@@ -162,10 +163,11 @@ class SGCTRefiner(nn.Module):
 
     def intermediate(self, y_t: Tensor, y_bar: Tensor, x: Tensor, t: Tensor) -> Tensor:
         """The SGCT output ``y_mid`` (B, 17, 3), before the PRM gate; x (U, 17, 2), t (U,), U divides B."""
-        h = self.input_conv(torch.cat([y_bar, y_t], dim=-1).transpose(0, 1))  # (J, B, C)
-        time = self.time_mlp(sinusoidal_embedding(t, self.dim))  # (U, C)
+        dt = self.input_conv.weight.dtype  # inputs follow the weights: bf16 weights give bf16 activations
+        h = self.input_conv(torch.cat([y_bar, y_t], dim=-1).transpose(0, 1).to(dt))  # (J, B, C)
+        time = self.time_mlp(sinusoidal_embedding(t, self.dim).to(dt))  # (U, C)
         # c = MLP_t(sinusoidal(t)) + ChebConv(x); only SiLU(c) is used by the modulations.
-        silu_c = F.silu(self.cond_conv(x.transpose(0, 1)).add_(time))  # (J, U, C)
+        silu_c = F.silu(self.cond_conv(x.transpose(0, 1).to(dt)).add_(time))  # (J, U, C)
         for attn, cheb in zip(self.attn_blocks, self.cheb_blocks):
             h = cheb(attn(h, silu_c))
         return self.output_conv(h).transpose(0, 1)  # (B, J, 3), y_mid
@@ -174,8 +176,8 @@ class SGCTRefiner(nn.Module):
         """PRM: ``s * y_mid + (1 - s) * y_bar`` on the gated coordinates, s = MLP([y_mid, y_bar])."""
         b = y_mid.shape[0]
         # PRM: MLP over the flattened [y_mid, y_bar] (17 x 6 = 102 values) -> sigmoid gates.
-        s = self.prm(torch.cat([y_mid, y_bar], dim=-1).reshape(b, -1)).view(b, NUM_JOINTS, -1)  # (B, 17, 2|3)
-        dt = torch.promote_types(y_mid.dtype, y_bar.dtype)  # autocast may leave y_mid and s in bf16
+        s = self.prm(torch.cat([y_mid, y_bar.to(y_mid.dtype)], dim=-1).reshape(b, -1)).view(b, NUM_JOINTS, -1)
+        dt = torch.promote_types(y_mid.dtype, y_bar.dtype)  # bf16 y_mid and s, fp32 y_bar: the gate in fp32
         y_mid, y_bar, s = y_mid.to(dt), y_bar.to(dt), s.to(dt)
         if self.prm_gate == "xyz":
             return torch.lerp(y_bar, y_mid, s)
