@@ -4,7 +4,7 @@ TORCH   ?= torch==2.13.0
 CKPT    ?=
 PYTEST  := $(PY) -m pytest
 
-.PHONY: install install-detector test test-slow test-all train eval bench table5 reproduce-cmu clean
+.PHONY: install install-detector test test-slow fuzz test-all train eval bench table5 reproduce-cmu clean
 
 install:
 	python3 -m venv .venv
@@ -33,6 +33,13 @@ test:
 test-slow:
 	@$(PYTEST) -q -m "slow" -p no:cacheprovider; rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "make test-slow: no slow tests collected"; exit 0; fi; exit $$rc
+
+# The property-based reader tests (tests/test_fuzz_*.py) with 2,000 examples per reader from a printed seed
+# (replay a failure with `make fuzz SEED=<seed>`); `make test` runs 25 fixed examples per reader.
+SEED ?= $(shell date +%s)
+fuzz:
+	@echo "make fuzz: hypothesis seed $(SEED)"
+	DRPOSE_FUZZ=full $(PYTEST) -q -p no:cacheprovider tests/test_fuzz_*.py --hypothesis-seed=$(SEED) --hypothesis-show-statistics
 
 test-all:
 	$(PYTEST) -q -p no:cacheprovider
