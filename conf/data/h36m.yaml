@@ -13,7 +13,7 @@ camera_file: ${paths.data_dir}/h36m_cameras.json   # null = the copy carried in 
 units: m
 skip_actions: []                         # "Subject/Action" entries
 skip_s11_directions: true                # as VideoPose3D's evaluation (about 1 mm on the average)
-val_clip_every: 10                       # every 10th clip of each training subject is validation; 0 = none
+val_clip_every: 10                       # every 10th clip of each training subject is validation (default); 0 = the paper protocol: all clips trained, last epoch kept
 train_subjects: [S1, S5, S6, S7, S8]
 val_subjects: []
 test_subjects: [S9, S11]
