@@ -24,13 +24,16 @@ T5_LIMIT_K1=${T5_LIMIT_K1:-1000}
 T5_LIMIT_K100=${T5_LIMIT_K100:-32}
 STOP_VAL_LIMIT=${STOP_VAL_LIMIT:-64}  # validation poses of the stopping-step choice (evenly spaced)
 QUIET=(trainer.enable_progress_bar=false)
+# CPU float reductions, hence the trained weights, depend on torch's thread count: pin it so that a rerun
+# on another machine (or under another load) gives the same numbers. results.json records it (provenance).
+export OMP_NUM_THREADS=${OMP_NUM_THREADS:-2}
 mkdir -p "$RESULTS"
 manifest=$RESULTS/manifest.txt
 timing=$RESULTS/reproduce_timing.csv
 dirty=$(git status --porcelain -- src conf scripts 2>/dev/null | head -1)
 {
   echo "# scripts/reproduce_cmu.sh, started $(date -u +%FT%TZ) at commit $(git rev-parse --short HEAD 2>/dev/null || echo '?')${dirty:+ with uncommitted changes in src/, conf/ or scripts/}"
-  echo "# PROTOCOLS=$PROTOCOLS SEEDS=$SEEDS TABLE4=$TABLE4 STOP=$STOP SKIP_TRAIN=${SKIP_TRAIN:-0}"
+  echo "# PROTOCOLS=$PROTOCOLS SEEDS=$SEEDS TABLE4=$TABLE4 STOP=$STOP SKIP_TRAIN=${SKIP_TRAIN:-0} OMP_NUM_THREADS=$OMP_NUM_THREADS"
   echo "reproduce_timing.csv"
 } > "$manifest"
 echo "protocol,seed,run,stage,seconds,finished" > "$timing"

@@ -18,6 +18,7 @@ from drpose.errors import UserError
 from drpose.io import atomic_write_json, write_csv
 from drpose.lit.drpose_module import DRPoseModule
 from drpose.trust import check_targets
+from drpose.provenance import provenance
 from drpose.selection import read_selection
 from drpose.stopping import check_stop, stop_results
 
@@ -177,6 +178,7 @@ def run_test(module: DRPoseModule, datamodule: L.LightningDataModule, cfg: DictC
         "reported_step": "last sampling step (no selection on the test set)",
         "oracle_keys": "oracle_* use the ground truth to pick hypotheses: upper bounds, not deployable",
         "selection": read_selection(extra["checkpoint"]),
+        "provenance": provenance(datamodule),
         **extra,
     }
     if stop == "val":

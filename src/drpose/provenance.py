@@ -1,0 +1,46 @@
+"""What a run's numbers depend on besides its config, recorded in ``results.json`` (``provenance``): the code
+version (git commit and whether the tree had uncommitted changes), torch and its intra-op thread count
+(CPU float reductions, hence trained weights, change with it), and the SHA-256 of every data file read.
+Two runs with the same config and seed give the same numbers when these agree."""
+
+from __future__ import annotations
+
+import subprocess
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from drpose.io import file_digest
+from drpose.locations import conf_dir
+
+DATA_FILE_ATTRIBUTES = ("path_3d", "path_2d", "path_test")
+
+
+def git_state(repo: Path) -> dict[str, Any]:
+    """{"commit": sha or None, "dirty": uncommitted changes under src/ or conf/ (None outside a checkout)}."""
+    def git(*args: str) -> str | None:
+        try:
+            out = subprocess.run(["git", "-C", str(repo), *args], capture_output=True, text=True, timeout=20)
+        except (OSError, subprocess.TimeoutExpired):
+            return None
+        return out.stdout.strip() if out.returncode == 0 else None
+
+    commit = git("rev-parse", "HEAD")
+    status = git("status", "--porcelain", "--", "src", "conf") if commit else None
+    return {"commit": commit, "dirty": None if status is None else bool(status)}
+
+
+def data_files(datamodule: Any) -> dict[str, str]:
+    """{path: sha256} of the data files a DataModule reads (those it names in DATA_FILE_ATTRIBUTES)."""
+    out = {}
+    for attr in DATA_FILE_ATTRIBUTES:
+        path = getattr(datamodule, attr, None)
+        if path is not None and Path(path).is_file():
+            out[str(path)] = file_digest(path)
+    return out
+
+
+def provenance(datamodule: Any) -> dict[str, Any]:
+    return {**git_state(conf_dir().parent), "torch": torch.__version__, "threads": torch.get_num_threads(),
+            "data_files": data_files(datamodule)}
