@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 
 from drpose.geometry.calibration import load_cameras, packaged_h36m_cameras
 from drpose.data.validation import PoseDataError
-from drpose.data.videopose import read_videopose
+from drpose.data.videopose import load_videopose_files, videopose_arrays
 from fuzzing import assert_finite, check_contract, mutated, mutated_bytes
 
 CAMERAS = load_cameras(packaged_h36m_cameras())
@@ -58,6 +58,10 @@ def file_pairs(draw):
     return tuple(raws)
 
 
+def _read(f3: Path, f2: Path):
+    return videopose_arrays(load_videopose_files(f3, f2), CAMERAS, subjects=["S1", "S9"], units_to_m=1.0)
+
+
 def _check(arrays) -> None:
     n = len(arrays.pose_2d)
     assert n > 0
@@ -75,8 +79,7 @@ def test_videopose_pairs_read_or_name_the_file(pair) -> None:
         f3, f2 = Path(folder) / "data_3d.npz", Path(folder) / "data_2d.npz"
         f3.write_bytes(pair[0])
         f2.write_bytes(pair[1])
-        check_contract(lambda: read_videopose(f3, f2, CAMERAS, subjects=["S1", "S9"], units_to_m=1.0),
-                       [f3, f2], PoseDataError, _check)
+        check_contract(lambda: _read(f3, f2), [f3, f2], PoseDataError, _check)
 
 
 def test_unmutated_pair_reads() -> None:
@@ -84,5 +87,5 @@ def test_unmutated_pair_reads() -> None:
         f3, f2 = Path(folder) / "data_3d.npz", Path(folder) / "data_2d.npz"
         f3.write_bytes(npz_bytes(DOC_3D))
         f2.write_bytes(npz_bytes(DOC_2D))
-        arrays = read_videopose(f3, f2, CAMERAS, subjects=["S1", "S9"], units_to_m=1.0)
+        arrays = _read(f3, f2)
         assert len(arrays.pose_2d) == 4 * (6 + 5 + 4)
