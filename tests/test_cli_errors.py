@@ -91,14 +91,21 @@ def test_eval_train_and_prepare_mistakes(tmp_path, monkeypatch, capsys, fake_ckp
     one_error_line(run_entry("eval", tmp_path, monkeypatch, capsys, f"ckpt_path={fake_ckpt}"), str(fake_ckpt))
     no_run = tmp_path / "no_run"
     one_error_line(run_entry("train", tmp_path, monkeypatch, capsys, f"ckpt_path={no_run}"), str(no_run))
-    one_error_line(run_entry("train", tmp_path, monkeypatch, capsys, "data=cmu", f"data.root={tmp_path / 'nodata'}"),
-                   str(tmp_path / "nodata"))
+    # A data folder is first read inside Lightning's fit, after its INFO lines (seed, devices): the error is the
+    # last line, still without a traceback.
+    err = run_entry("train", tmp_path, monkeypatch, capsys, "data=cmu", f"data.root={tmp_path / 'nodata'}")
+    one_error_line(err.splitlines()[-1], str(tmp_path / "nodata"))
     from drpose.prepare.cli import main as prepare
 
-    with pytest.raises(SystemExit) as exit_info:
-        prepare(["check", str(tmp_path / "absent")])
-    assert exit_info.value.code == USER_ERROR_EXIT
+    capsys.readouterr()
+    assert prepare(["check", str(tmp_path / "absent")]) == USER_ERROR_EXIT  # the sub-commands report their own
     one_error_line(capsys.readouterr().err, str(tmp_path / "absent"))
+    assert prepare(["h36m", "--source", str(tmp_path / "no_h36m"), "--output", str(tmp_path / "out")]) == 2
+    one_error_line(capsys.readouterr().err, str(tmp_path / "no_h36m"))
+    bvh = tmp_path / "walk.bvh"
+    bvh.write_text("HIERARCHY\nROOT Hips\n{\n")  # cut short
+    assert prepare(["mocap", str(bvh), "--output", str(tmp_path / "out.npz")]) == USER_ERROR_EXIT
+    one_error_line(capsys.readouterr().err, str(bvh), "line 3")
 
 
 def test_user_error_is_one_line_and_a_bug_keeps_its_exception(capsys):

@@ -26,6 +26,7 @@ def keypoint_file(tmp_path, n=7):
 def run_predict(tmp_path, ckpt, *extra):
     from drpose.predict import predict
 
+    tmp_path.mkdir(parents=True, exist_ok=True)
     path, xy, conf = keypoint_file(tmp_path)
     cfg = compose("predict", tmp_path, [f"input={path}", f"ckpt_path={ckpt}", "sampler.H=2", "sampler.K=2",
                                         "progress=false", *extra])

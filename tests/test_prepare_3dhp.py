@@ -99,5 +99,5 @@ def test_errors_name_file_dataset_and_shape(test_set, tmp_path: Path, capsys: py
     with pytest.raises(ValueError, match=r"not an HDF5 file \(the release's annot_data.mat is MATLAB v7.3"):
         read_annotations(tmp_path / "d" / "annot_data.mat")
     (root / "TS4" / "annot_data.mat").unlink()
-    assert cli.main(["3dhp", "--source", str(root), "--output", str(tmp_path / "out")]) == 1
+    assert cli.main(["3dhp", "--source", str(root), "--output", str(tmp_path / "out")]) == 2  # a user mistake
     assert "missing TS4/annot_data.mat" in capsys.readouterr().err

@@ -101,7 +101,7 @@ def test_cli_writes_3d_and_projected_2d(source: Path, tmp_path: Path) -> None:
 
 
 def test_errors_name_file_and_expectation(source: Path, tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
-    assert cli.main(["h36m", "--source", str(source), "--output", str(tmp_path / "o")]) == 1
+    assert cli.main(["h36m", "--source", str(source), "--output", str(tmp_path / "o")]) == 2  # a user mistake
     err = capsys.readouterr().err
     assert "no folder S5/MyPoseFeatures/D3_Positions" in err and "<Action>.cdf" in err
     assert not (tmp_path / "o" / "data_3d_h36m.npz").exists()

@@ -363,7 +363,7 @@ def test_config_errors_are_specific(tmp_path: Path) -> None:
 
 def test_cli_rejects_amc_without_asf(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     (tmp_path / "x.amc").write_text("1\n")
-    assert cli.main(["mocap", str(tmp_path / "x.amc"), "--output", str(tmp_path / "o.npz")]) == 1
+    assert cli.main(["mocap", str(tmp_path / "x.amc"), "--output", str(tmp_path / "o.npz")]) == 2  # a user mistake: exit code 2
     assert "expected .bvh files, or one .asf plus .amc files" in capsys.readouterr().err
     assert not (tmp_path / "o.npz").exists()
 

@@ -12,6 +12,7 @@ from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
 import drpose.config  # noqa: F401  (registers resolvers)
+from drpose.errors import reports_user_errors
 from drpose.locations import conf_dir
 from drpose.runner import load_drpose, run_test
 
@@ -56,6 +57,7 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
 
 
 @hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="eval")
+@reports_user_errors
 def main(cfg: DictConfig) -> float | None:
     return objective(evaluate(cfg))
 

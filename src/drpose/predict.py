@@ -10,7 +10,7 @@ entry per input frame: ``pose_3d`` (N, 17, 3) the refined pose, ``initial`` (N, 
 (N, 17) from the missing-keypoint policy (docs/keypoints.md): invalid frames (no person found, too many
 missing joints) are still predicted, but flagged. ``keypoints_2d`` (N, 17, 2) pixels and ``scores`` (N, 17)
 are the 2D input in H36M-17 order before filling, ``image_size`` (N, 2) width and height, ``fps`` () the
-video's frame rate (NaN when the input has none). Detector input adds ``detected`` (N,) and BlazePose's own
+video's frame rate (NaN when the input has none), ``input_kind`` () image | folder | video | keypoints. Detector input adds ``detected`` (N,) and BlazePose's own
 ``landmarks_33`` (N, 33, 2) and ``scores_33`` (N, 33).
 """
 
@@ -170,6 +170,7 @@ def predict(cfg: DictConfig) -> tuple[dict[str, np.ndarray], dict[str, float]]:
         "reduction": np.array(cfg.reduction if module.refiner is not None else "initial"),
         "keypoints_2d": inp.xy.astype(np.float32), "scores": inp.conf.astype(np.float32),
         "image_size": inp.sizes.astype(np.int64), "fps": np.float64(inp.fps),
+        "input_kind": np.array(inp.detections.kind if inp.detections is not None else "keypoints"),
     }
     if hyps.shape[1] >= 2:  # the checkpoint's calibration for this K applied to the spread (docs/uncertainty.md)
         out["uncertainty"] = mm(joint_uncertainty(hyps, module.calibration, OmegaConf.to_container(cfg.sampler, resolve=True)))
@@ -188,7 +189,8 @@ def report(out: dict[str, np.ndarray], seconds: dict[str, float]) -> str:
     if "detected" in out:
         k = int(out["detected"].sum())
         parts.append(f"person found in {k} of {n} frames ({k / n:.1%}); detector {rate(seconds['detector'])}")
-    parts.append(f"lifter {rate(seconds['lifter'])}; refiner {rate(seconds['refiner'])}")
+    refiner = "none (a predictor checkpoint)" if str(out["reduction"]) == "initial" else rate(seconds["refiner"])
+    parts.append(f"lifter {rate(seconds['lifter'])}; refiner {refiner}")
     return "; ".join(parts)
 
 

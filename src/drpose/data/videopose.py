@@ -236,8 +236,9 @@ def _views(files: VideoPoseFiles, subject: str, action: str, n_cams: int, camera
     views = clips_2d[action]
     if isinstance(views, np.ndarray) and views.dtype != object and views.ndim == 4:
         views = list(views)  # (cams, N, 17, 2) stored as one array
-    if not isinstance(views, (list, tuple, np.ndarray)) or len(views) != n_cams:
-        found = f"{len(views)} camera views" if hasattr(views, "__len__") else type(views).__name__
+    sized = isinstance(views, (list, tuple)) or (isinstance(views, np.ndarray) and views.ndim > 0)
+    if not sized or len(views) != n_cams:
+        found = f"{len(views)} camera views" if sized else type(views).__name__
         raise PoseDataError(
             f"{files.file_2d}: positions_2d[{subject!r}][{action!r}] has {found}; expected a list of "
             f"{n_cams} (the cameras of {subject} in {camera_file})"
@@ -351,8 +352,11 @@ class VideoPoseDataModule(PoseDataModule):
         return super().has_split(split)
 
     def load_split(self, split: str) -> PoseArrays:
-        """Rows of 'train', 'val' or 'test' (see the class docstring for the validation rule)."""
-        held = [(s, a) for s, clips in self.held_out_clips().items() for a in clips]
+        """Rows of 'train', 'val' or 'test' (see the class docstring for the validation rule).
+
+        Only the split's own subjects must be in the files: the test split never reads the training
+        subjects (a folder with only the test subjects evaluates)."""
+        held = [] if split == "test" else [(s, a) for s, clips in self.held_out_clips().items() for a in clips]
         if split == "train":
             subjects, skip, stride = self.train_subjects, self.skip + held, self.stride
         elif split == "test":

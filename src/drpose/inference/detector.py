@@ -81,6 +81,10 @@ def _failed(what: str, rc: int, stderr: str) -> Exception:
     errors = [ln for ln in lines if ln.startswith("error: ")]
     if rc == 2 and errors:
         return UserError(errors[-1].removeprefix("error: "))
+    missing = [m for m in ("mediapipe", "cv2") if f"No module named '{m}'" in stderr]
+    if missing:
+        return UserError(f"the detector environment has no {missing[0]} module: run `make install-detector` "
+                         f"(or give detector.python=<python with mediapipe==0.10.14>)")
     tail = "\n".join(lines[-20:])
     return RuntimeError(f"the detector's {what} failed (exit code {rc}); its output:\n{tail}")
 
@@ -100,14 +104,17 @@ def detect(path: str | Path, python: str | None = None, box: list[float] | None 
         args = ["detect", str(path), str(out)] + (["--box", *map(str, box)] if box is not None else [])
         with tempfile.TemporaryFile(mode="w+") as err:
             proc = subprocess.Popen(_worker(py, *args), stdout=subprocess.PIPE, stderr=err, text=True, env=_env())
-            bar = tqdm(desc="detector", unit="frame", disable=not progress, file=sys.stderr)
+            bar = None  # made at the first frame: an input that cannot be read prints no bar, only the error
             assert proc.stdout is not None
             for line in proc.stdout:
                 if line.startswith("progress "):
                     done, total = map(int, line.split()[1:3])
-                    bar.total = total or None
+                    if bar is None:
+                        bar = tqdm(total=total or None, desc="detector", unit="frame", disable=not progress,
+                                   file=sys.stderr)
                     bar.update(done - bar.n)
-            bar.close()
+            if bar is not None:
+                bar.close()
             rc = proc.wait()
             err.seek(0)
             if rc != 0:

@@ -34,7 +34,8 @@ def write_overlay(out: dict[str, np.ndarray], cfg: Any, npz_path: Path) -> Path:
 
     n = len(out["pose_3d"])
     frames = read_frames(cfg.input, python=cfg.detector.python)
-    is_video = bool(np.isfinite(out["fps"]))
+    is_video = str(out["input_kind"]) == "video"
+    fps = float(out["fps"]) if np.isfinite(out["fps"]) else float(cfg.fps)  # a video may not say its rate
     stem = npz_path.with_name(npz_path.stem + "_overlay")
     bar = tqdm(total=n, desc="overlay", unit="frame", disable=not cfg.progress or n == 1)
     fig: Overlay | None = None
@@ -47,11 +48,11 @@ def write_overlay(out: dict[str, np.ndarray], cfg: Any, npz_path: Path) -> Path:
             if fig is None or (w, h) != fig_size:
                 fig, fig_size = Overlay(w, h), (w, h)
             if is_video:
-                t = i / float(out["fps"])
+                t = i / fps
                 draw_frame(fig, image, out, i, title=f"frame {i}  ({t:.2f} s)")
                 rgb = fig.render()
                 if writer is None:
-                    writer = VideoWriter(stem.with_suffix(".mp4"), rgb.shape[1], rgb.shape[0], float(out["fps"]),
+                    writer = VideoWriter(stem.with_suffix(".mp4"), rgb.shape[1], rgb.shape[0], fps,
                                          python=cfg.detector.python)
                 writer.write(rgb)
             else:

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from drpose.errors import USER_ERROR_EXIT
 from drpose.geometry.calibration import load_cameras
 from drpose.geometry.skeleton import LEFT, NUM_JOINTS, RIGHT
 from drpose.prepare.h36m import SUBJECTS as H36M_SUBJECTS
@@ -304,7 +305,7 @@ def run(args: argparse.Namespace) -> int:
         reports = check_folder(args.folder, args.dataset, args.max_frame_diff)
     except FileNotFoundError as err:
         print(f"error: {err}", file=sys.stderr)
-        return 1
+        return USER_ERROR_EXIT
     for name, report in reports.items():
         print(f"{args.folder} ({name}):")
         print(report.render())

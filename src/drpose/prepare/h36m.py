@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from drpose.errors import USER_ERROR_EXIT
 from drpose.geometry.calibration import load_cameras, packaged_h36m_cameras
 from drpose.geometry.cameras import Camera
 from drpose.geometry.projection import metadata_2d, project_to_pixels
@@ -136,7 +137,7 @@ def run(args: argparse.Namespace) -> int:
             print(f"wrote {path_2d} (cameras: {args.cameras})")
     except (FileNotFoundError, KeyError, ValueError) as err:
         print(f"error: {err.args[0] if isinstance(err, KeyError) else err}", file=sys.stderr)
-        return 1
+        return USER_ERROR_EXIT
     return 0
 
 

@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from drpose.errors import USER_ERROR_EXIT
 from drpose.io import atomic_write_npz
 from drpose.protocols import MPI3DHP_JOINTS, MPI3DHP_SEQUENCES
 
@@ -105,7 +106,7 @@ def run(args: argparse.Namespace) -> int:
         data = convert_test_set(args.source, tuple(args.sequences), args.annotation_3d)
     except (FileNotFoundError, KeyError, ValueError) as err:
         print(f"error: {err.args[0] if isinstance(err, KeyError) else err}", file=sys.stderr)
-        return 1
+        return USER_ERROR_EXIT
     metadata = {
         "data_3d_source": args.annotation_3d,
         "units": {"data_3d": "mm", "data_2d": "px"},
