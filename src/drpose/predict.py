@@ -34,9 +34,9 @@ from drpose.diffusion.reduction import aggregate_jpma, average
 from drpose.errors import UserError, reports_user_errors
 from drpose.eval import resolve_checkpoint
 from drpose.geometry.skeleton import JOINT_NAMES
+from drpose.inference import Intrinsics, fill_missing, load_keypoints, normalize_for_model
 from drpose.inference.blazepose import blazepose33_to_h36m17
 from drpose.inference.detector import Detections, detect, is_keypoint_file
-from drpose.inference.keypoints import Intrinsics, fill_missing, load_keypoints, normalize_for_model
 from drpose.inference.root import estimate_root
 from drpose.io import atomic_write_npz
 from drpose.locations import conf_dir

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from drpose.inference.keypoints import COCO17_NAMES, coco17_to_h36m17
+from drpose.inference import COCO17_NAMES, coco17_to_h36m17  # the package keeps its public names
 
 BLAZEPOSE33_NAMES = (
     "nose", "left_eye_inner", "left_eye", "left_eye_outer", "right_eye_inner", "right_eye", "right_eye_outer",
