@@ -9,7 +9,7 @@
 # Every file goes to RESULTS (default docs/results); RESULTS/manifest.txt lists the files this invocation
 # wrote and `python -m drpose.results` builds RESULTS/tables.md from those alone (never from files of
 # earlier runs). Wall time of each stage: RESULTS/reproduce_timing.csv. SKIP_TRAIN=1 reuses the training
-# runs already in outputs/cmu/ (the manifest says so).
+# runs already in RUNS (default outputs/cmu; the manifest says so).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PY:-.venv/bin/python}
@@ -18,6 +18,10 @@ SEEDS=${SEEDS:-1}
 TABLE4=${TABLE4:-0}
 STOP=${STOP:-1}
 RESULTS=${RESULTS:-docs/results}
+RUNS=${RUNS:-outputs/cmu}              # training run folders
+CKPTS=${CKPTS:-checkpoints/cmu}        # the first seed's checkpoints, per protocol
+SWEEPS=${SWEEPS:-multirun/table5}      # Table 5 sweep folders
+TRAIN_ARGS=${TRAIN_ARGS:-}             # extra train.py overrides (e.g. a smoke test); the recipe is experiment=cmu
 # Table 5 on fixed, evenly spaced test subsets (stated in the tables): H=200 or K=100 cost 200x-20,000x
 # the refiner passes of H=1, K=1. H=1 is in both grids as the single-hypothesis reference.
 T5_LIMIT_K1=${T5_LIMIT_K1:-1000}
@@ -54,7 +58,8 @@ train_run() {  # train_run <protocol> <seed> <run dir> <name> <overrides...>: tr
     echo "# $name: the training run in $run was reused (SKIP_TRAIN=1), not made by this invocation" >> "$manifest"
   else
     rm -rf "$run"
-    $PY train.py experiment=cmu data.keypoints="$kp" seed="$seed" hydra.run.dir="$run" "${QUIET[@]}" "$@"
+    # shellcheck disable=SC2086  # TRAIN_ARGS is a list of overrides
+    $PY train.py experiment=cmu data.keypoints="$kp" seed="$seed" hydra.run.dir="$run" "${QUIET[@]}" "$@" $TRAIN_ARGS
     $PY -m drpose.results --stage-times "$run" $((SECONDS - start)) | while IFS=, read -r st sec; do
       log_time "$kp" "$seed" "$run" "$st" "$sec"
     done
@@ -65,10 +70,10 @@ train_run() {  # train_run <protocol> <seed> <run dir> <name> <overrides...>: tr
 }
 
 table5() {  # table5 <protocol> <K> <limit> <name> <overrides...>: one H sweep, its summary kept as <name>.csv
-  local kp=$1 k=$2 limit=$3 name=$4 sweep=multirun/table5/$4 start=$SECONDS
+  local kp=$1 k=$2 limit=$3 name=$4 sweep=$SWEEPS/$4 start=$SECONDS
   shift 4
   rm -rf "$sweep"  # a sweep folder holds one sweep (earlier jobs are refused)
-  $PY eval.py -m experiment=table5 ckpt_path=checkpoints/cmu/$kp/refiner.ckpt sampler.K="$k" data.limit="$limit" \
+  $PY eval.py -m experiment=table5 ckpt_path=$CKPTS/$kp/refiner.ckpt sampler.K="$k" data.limit="$limit" \
     sampler.H=1,10,200 hydra.sweep.dir="$sweep" eval.figures=0 "${QUIET[@]}" "$@"
   keep "$sweep/summary.csv" "$name.csv"
   log_time "$kp" "$seed" "$sweep" "table5" $((SECONDS - start))
@@ -77,22 +82,22 @@ table5() {  # table5 <protocol> <K> <limit> <name> <overrides...>: one H sweep, 
 for kp in $PROTOCOLS; do
   first=1
   for seed in $SEEDS; do
-    run=outputs/cmu/${kp}_s$seed
+    run=$RUNS/${kp}_s$seed
     train_run "$kp" "$seed" "$run" "cmu_${kp}_s${seed}_h1k1"
     keep "$run/per_action.csv" "cmu_${kp}_s${seed}_h1k1_per_action.csv"
-    predictor="$PWD/$run/checkpoints/predictor/predictor.ckpt"
-    train_run "$kp" "$seed" "outputs/cmu/${kp}_s${seed}_sgct" "cmu_${kp}_s${seed}_sgct" refiner=sgct \
+    predictor="$(cd "$run" && pwd)/checkpoints/predictor/predictor.ckpt"
+    train_run "$kp" "$seed" "$RUNS/${kp}_s${seed}_sgct" "cmu_${kp}_s${seed}_sgct" refiner=sgct \
       stages.predictor.ckpt="$predictor"
     [ "$first" = 1 ] || continue
     first=0
-    mkdir -p checkpoints/cmu/$kp
-    rm -f checkpoints/cmu/$kp/*.stop.json  # stopping steps of an earlier refiner.ckpt
-    cp "$run/checkpoints/predictor/predictor.ckpt" "$run/checkpoints/refiner/refiner.ckpt" checkpoints/cmu/$kp/
+    mkdir -p "$CKPTS/$kp"
+    rm -f "$CKPTS/$kp"/*.stop.json  # stopping steps of an earlier refiner.ckpt
+    cp "$run/checkpoints/predictor/predictor.ckpt" "$run/checkpoints/refiner/refiner.ckpt" "$CKPTS/$kp/"
     table5 "$kp" 1 "$T5_LIMIT_K1" "cmu_${kp}_table5_K1"
     if [ "$STOP" = 1 ]; then
       # The stopping step of every (H, K=100) on the validation clips, then applied to the test subset.
       table5 "$kp" 100 "$STOP_VAL_LIMIT" "cmu_${kp}_val_stop_K100" eval.split=val sampler.stop=fit
-      keep checkpoints/cmu/$kp/refiner.stop.json "cmu_${kp}_refiner.stop.json"
+      keep "$CKPTS/$kp/refiner.stop.json" "cmu_${kp}_refiner.stop.json"
       table5 "$kp" 100 "$T5_LIMIT_K100" "cmu_${kp}_table5_K100" sampler.stop=val
     else
       table5 "$kp" 100 "$T5_LIMIT_K100" "cmu_${kp}_table5_K100"
@@ -100,10 +105,10 @@ for kp in $PROTOCOLS; do
     if [ "$TABLE4" = 1 ]; then
       # HTNet with SGCT-PRM (both stages), then SGCT alone on its frozen predictor; refiner=none is the
       # predictor of those runs. The DC-GCT rows are this seed's runs above.
-      htnet=outputs/cmu/${kp}_s${seed}_htnet_sgct_prm
+      htnet=$RUNS/${kp}_s${seed}_htnet_sgct_prm
       train_run "$kp" "$seed" "$htnet" "cmu_${kp}_table4_htnet_sgct_prm" predictor=htnet
-      train_run "$kp" "$seed" "outputs/cmu/${kp}_s${seed}_htnet_sgct" "cmu_${kp}_table4_htnet_sgct" predictor=htnet \
-        refiner=sgct stages.predictor.ckpt="$PWD/$htnet/checkpoints/predictor/predictor.ckpt"
+      train_run "$kp" "$seed" "$RUNS/${kp}_s${seed}_htnet_sgct" "cmu_${kp}_table4_htnet_sgct" predictor=htnet \
+        refiner=sgct stages.predictor.ckpt="$(cd "$htnet" && pwd)/checkpoints/predictor/predictor.ckpt"
     fi
   done
 done
