@@ -51,3 +51,20 @@ def test_poisoned_batch_stops_the_refiner_stage(tmp_path) -> None:
     assert "refiner stage diverged at epoch 1, step " in line and "batch['pose_2d'] of batch 1 holds 1 NaN/inf" in line, line
     state = _finite_state(tmp_path / "run" / "checkpoints" / "refiner" / "last.ckpt")
     assert any(k.startswith("refiner.") for k in state)
+
+
+def test_checkpoint_io_refuses_non_finite_weights(tmp_path) -> None:
+    """The last guard: Lightning's checkpoint writer never writes NaN weights over a checkpoint."""
+    import pytest
+
+    from drpose.callbacks.divergence import TrainingDiverged
+    from drpose.checkpoint import AtomicCheckpointIO
+
+    path = tmp_path / "last.ckpt"
+    path.write_bytes(b"previous")
+    state = {"w": torch.tensor([1.0, float("nan")]), "n": torch.tensor([3])}
+    with pytest.raises(TrainingDiverged, match=r"not writing .*last.ckpt: tensors \['w'\] hold NaN/inf \(epoch 4, step 9\)"):
+        AtomicCheckpointIO().save_checkpoint({"state_dict": state, "epoch": 4, "global_step": 9}, path)
+    assert path.read_bytes() == b"previous"
+    AtomicCheckpointIO().save_checkpoint({"state_dict": {"w": torch.ones(2)}}, path)
+    assert torch.load(path, weights_only=True)["state_dict"]["w"].tolist() == [1.0, 1.0]

@@ -8,6 +8,7 @@ from typing import Any
 import torch
 from lightning.pytorch.plugins.io import TorchCheckpointIO
 
+from drpose.callbacks.divergence import TrainingDiverged
 from drpose.errors import UserError
 from drpose.io import atomic_write
 
@@ -32,6 +33,13 @@ class AtomicCheckpointIO(TorchCheckpointIO):
     """Lightning checkpoint IO that writes atomically and loads with ``weights_only=True``."""
 
     def save_checkpoint(self, checkpoint: dict[str, Any], path: str | Path, storage_options: Any = None) -> None:
+        """Refuses weights with NaN/inf: a training checkpoint (``last.ckpt``, ``best.ckpt``) is never
+        overwritten by a diverged state."""
+        bad = [k for k, v in (checkpoint.get("state_dict") or {}).items()
+               if isinstance(v, torch.Tensor) and v.is_floating_point() and not torch.isfinite(v).all()]
+        if bad:
+            raise TrainingDiverged(f"not writing {path}: tensors {bad[:3]} hold NaN/inf (epoch "
+                                   f"{checkpoint.get('epoch')}, step {checkpoint.get('global_step')})")
         save_checkpoint(checkpoint, path)
 
     def load_checkpoint(self, path: str | Path, map_location: Any = None, weights_only: bool | None = None) -> dict[str, Any]:

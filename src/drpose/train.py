@@ -86,7 +86,8 @@ def fit_stage(name: str, module: L.LightningModule, dm: L.LightningDataModule, c
         raise SystemExit(143) from None
     except TrainingDiverged as err:
         kept = f"{last} holds the last finite state" if last.is_file() else "no checkpoint was written"
-        print(f"error: {err}; {kept}", file=sys.stderr, flush=True)
+        where = "" if str(err).startswith(f"{name} stage") else f"{name} stage: "
+        print(f"error: {where}{err}; {kept}", file=sys.stderr, flush=True)
         raise SystemExit(DIVERGED_EXIT) from None
     select = cfg.eval.get("select", "best") if validate else "last"
     chosen = Path(ckpt_cb.best_model_path) if select == "best" and ckpt_cb.best_model_path else last
