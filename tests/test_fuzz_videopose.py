@@ -74,6 +74,7 @@ def _check(arrays) -> None:
 @example((npz_bytes(DOC_3D)[:-30], npz_bytes(DOC_2D)))  # truncated archive
 @example((npz_bytes(DOC_3D), npz_bytes({**DOC_2D, "metadata": {"keypoints_symmetry": [[4, "x"], [1]]}})))
 @example((npz_bytes({"positions_3d": {**DOC_3D["positions_3d"], 7: {}}}), npz_bytes(DOC_2D)))  # int subject
+@example((npz_bytes(DOC_3D), npz_bytes({**DOC_2D, "metadata": {"keypoints_symmetry": np.arange(3)}})))  # array
 def test_videopose_pairs_read_or_name_the_file(pair) -> None:
     with tempfile.TemporaryDirectory() as folder:
         f3, f2 = Path(folder) / "data_3d.npz", Path(folder) / "data_2d.npz"

@@ -5,6 +5,7 @@ Like :mod:`drpose.vis`: matplotlib's Agg canvas without pyplot, files written at
 
 from __future__ import annotations
 
+from itertools import cycle
 from pathlib import Path
 from typing import Any
 
@@ -21,7 +22,7 @@ def _np(x: Any) -> np.ndarray:
 
 
 def _figure(inches=(4.2, 4.0)) -> tuple[Figure, Any]:
-    fig = Figure(figsize=inches)
+    fig = Figure(figsize=inches, layout="constrained")
     FigureCanvasAgg(fig)
     return fig, fig.add_subplot(1, 1, 1)
 
@@ -50,8 +51,9 @@ def plot_sparsification(fraction: Any, curve: Any, oracle: Any, ause: float, pat
     fig, ax = _figure((4.8, 3.6))
     x = _np(fraction)
     ax.plot(x, _np(curve), color="tab:blue", label=f"by hypothesis spread (AUSE {ause:.1f} mm)")
+    colours = cycle(("tab:orange", "tab:green", "tab:purple", "tab:brown"))
     for name, values in (baselines or {}).items():
-        ax.plot(x, _np(values), linestyle="--", linewidth=1, label=f"by {name}")
+        ax.plot(x, _np(values), linestyle="--", linewidth=1, color=next(colours), label=f"by {name}")
     ax.plot(x, _np(oracle), color="black", label="oracle (by true error)")
     ax.set(xlim=(0, 1), ylim=(0, None), xlabel="fraction of joints discarded (most uncertain first)",
            ylabel="mean error of the rest (mm)", title=title or "sparsification")
