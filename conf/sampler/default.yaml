@@ -7,7 +7,7 @@ eta: 1.0            # DDIM stochasticity; 1 as in the paper
 flip: true          # flip test-time augmentation inside every step (2 refiner passes per step)
 seed: 0             # key of the counter-based noise (with the sample index, hypothesis and step)
 chunk_rows: 65536   # most rows per refiner call (both flip passes counted); bounds memory
-precision: fp32     # fp32 | bf16 (refiner under autocast, sampler state in fp32)
+precision: fp32     # fp32 | bf16 (a bf16 copy of the refiner, sampler state in fp32)
 # Which DDIM step is reported (drpose.stopping): last | fit (eval.split=val: choose, per reduction, the step
 # with the lowest validation MPJPE, stored in <ckpt>.stop.json) | val (test: add val_stop/* at that step).
 stop: last
