@@ -1,4 +1,4 @@
-"""The benchmark (`python -m drpose.bench`): CLI parsing, FLOP counting, and a --quick run's bench.json.
+"""The benchmark package (`python -m drpose.bench`): CLI parsing, FLOP counting, and a --quick run's bench.json.
 
 Nothing here asserts on speed: only the layout, positivity and identities that hold on any machine.
 """
@@ -12,37 +12,41 @@ import pytest
 import torch
 import torch.nn.functional as F
 
-from drpose import bench
+from drpose.bench.cli import main, parse_args, parse_grid
+from drpose.bench.flops import count_flops
+from drpose.bench.report import format_report
+from drpose.bench.targets import add_comparisons
+from drpose.bench.timing import median_rate
 
 
 def test_parse_grid_pairs_and_errors() -> None:
-    assert bench.parse_grid("200x100") == [(200, 100)]
-    assert bench.parse_grid("1x1, 10X10") == [(1, 1), (10, 10)]
+    assert parse_grid("200x100") == [(200, 100)]
+    assert parse_grid("1x1, 10X10") == [(1, 1), (10, 10)]
     for bad in ("200-100", "0x5", "10x", "axb"):
         with pytest.raises(ValueError, match=rf"--grid: expected HxK pairs .* got '{bad}'"):
-            bench.parse_grid(bad)
+            parse_grid(bad)
 
 
 def test_cli_rejects_bad_options(capsys: pytest.CaptureFixture[str], tmp_path) -> None:
     with pytest.raises(SystemExit):
-        bench.parse_args(["--threads", "0"])
+        parse_args(["--threads", "0"])
     assert "--threads must be >= 1, got 0" in capsys.readouterr().err
     with pytest.raises(SystemExit):
-        bench.parse_args(["--ckpt", str(tmp_path / "missing.ckpt")])
+        parse_args(["--ckpt", str(tmp_path / "missing.ckpt")])
     assert f"--ckpt {tmp_path / 'missing.ckpt'}: no such file" in capsys.readouterr().err
     if not torch.cuda.is_available():
         with pytest.raises(SystemExit):
-            bench.parse_args(["--device", "cuda"])
+            parse_args(["--device", "cuda"])
         assert "--device cuda: torch sees no CUDA device" in capsys.readouterr().err
 
 
 def test_count_flops_matches_hand_counts() -> None:
     # Linear (B, in) -> (B, out): 2 * B * in * out multiply-adds counted as 2 FLOPs each.
     layer = torch.nn.Linear(6, 5)
-    assert bench.count_flops(lambda: layer(torch.randn(7, 6))) == 2 * 7 * 6 * 5
+    assert count_flops(lambda: layer(torch.randn(7, 6))) == 2 * 7 * 6 * 5
     # Attention (B, h, J, d): Q K^T and A V, each 2 * B * h * J * J * d (the CPU kernel is counted too).
     q = torch.randn(3, 4, 17, 24)
-    assert bench.count_flops(lambda: F.scaled_dot_product_attention(q, q, q)) == 2 * (2 * 3 * 4 * 17 * 17 * 24)
+    assert count_flops(lambda: F.scaled_dot_product_attention(q, q, q)) == 2 * (2 * 3 * 4 * 17 * 17 * 24)
 
 
 def test_refiner_flops_match_a_hand_count() -> None:
@@ -64,7 +68,7 @@ def test_refiner_flops_match_a_hand_count() -> None:
     n = 3
     args = (torch.randn(n, J, 3), torch.randn(n, J, 3), torch.randn(n, J, 2), torch.randint(0, 1000, (n,)))
     with torch.inference_mode():
-        assert bench.count_flops(lambda: model(*args)) == n * per_row
+        assert count_flops(lambda: model(*args)) == n * per_row
     assert 33e6 < per_row < 35e6  # SPEC 10: ~35 MFLOP per refiner pass
 
 
@@ -73,7 +77,7 @@ def test_median_rate_is_bounded_by_the_work_time() -> None:
     import time
 
     calls = []
-    rate = bench.median_rate(lambda: (calls.append(1), time.sleep(0.01)), 100, torch.device("cpu"), min_time=0.05)
+    rate = median_rate(lambda: (calls.append(1), time.sleep(0.01)), 100, torch.device("cpu"), min_time=0.05)
     assert 0 < rate <= 100 / 0.01
     assert len(calls) >= 1 + 1  # warm-up + at least one timed repeat
 
@@ -84,7 +88,7 @@ def quick_result(tmp_path_factory) -> dict:
     out = tmp / "bench.json"
     threads = torch.get_num_threads()
     try:
-        bench.main(["--quick", "--threads", "1", "--out", str(out), "--cache-dir", str(tmp / "cache")])
+        main(["--quick", "--threads", "1", "--out", str(out), "--cache-dir", str(tmp / "cache")])
     finally:
         torch.set_num_threads(threads)
     return json.loads(out.read_text())
@@ -161,7 +165,7 @@ def test_comparisons_on_hand_made_numbers() -> None:
         "naive": {"H": 10, "K": 10, "poses_per_s": 4.8, "batched_poses_per_s": 9.6},
         "bf16": None,
     }
-    bench.add_comparisons(result)
+    add_comparisons(result)
     # SPEC 10: H=10,K=10 4.8 poses/s, training 250 samples/s, one refiner pass 1,100 poses/s.
     assert result["ratios_vs_public_code"] == pytest.approx({"sampling_H10_K10": 2.0, "training": 3.2,
                                                              "refiner_pass": 2.0})
@@ -177,7 +181,7 @@ def test_comparisons_on_hand_made_numbers() -> None:
 
 
 def test_report_names_every_measurement(quick_result: dict) -> None:
-    text = bench.format_report(quick_result)
+    text = format_report(quick_result)
     for label in ("sampling H=10 K=10 B=4 flip fp32", "training B=32", "refiner pass sgct_prm", "predictor dcgct",
                   "naive refine_naive H=10 K=1", "scaling (batch 1)", "bf16 sampling H=1 K=10", "peak memory",
                   "top ops of one refiner pass"):

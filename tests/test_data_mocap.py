@@ -17,7 +17,7 @@ from drpose.data.datamodule import PoseDataModule
 from drpose.data.detector_noise import DetectorNoiseConfig
 from drpose.data.mocap import MocapDataModule, recentre_clip, to_metres_z_up
 from drpose.data.pose_file import read_pose_file_without_pickle
-from drpose.data.synthetic import SyntheticConfig, generate_synthetic, subject_bones
+from drpose.data.synthetic_motions import SyntheticConfig, generate_synthetic, subject_bones
 from drpose.data.validation import PoseDataError
 from drpose.geometry.calibration import packaged_h36m_cameras
 from drpose.geometry.skeleton import BONES

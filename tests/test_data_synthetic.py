@@ -17,7 +17,8 @@ from conftest import compose
 from drpose.data.datamodule import PoseDataModule
 from drpose.data.detector_noise import DetectorNoiseConfig
 from drpose.data.pose_file import read_pose_file_without_pickle
-from drpose.data.synthetic import MOTIONS, SyntheticConfig, SyntheticDataModule, generate_synthetic
+from drpose.data.synthetic import SyntheticDataModule
+from drpose.data.synthetic_motions import MOTIONS, SyntheticConfig, generate_synthetic
 from drpose.data.validation import PoseDataError
 from drpose.geometry.calibration import packaged_h36m_cameras
 from drpose.geometry.cameras import project_to_2d

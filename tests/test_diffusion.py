@@ -21,7 +21,6 @@ from drpose.diffusion import (
     GaussianDiffusion,
     cosine_alpha_bar,
     create_diffusion,
-    hypothesis_noise,
     refine,
     refine_naive,
     row_noise,
@@ -29,6 +28,7 @@ from drpose.diffusion import (
     splitmix64,
 )
 from drpose.geometry.skeleton import flip_pose
+from helpers import hypothesis_noise
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -381,10 +381,6 @@ def test_return_steps(diffusion, mlp):
     assert torch.equal(steps[:, -1], hyps)
     _, steps_big = refine(mlp, x, y_bar, diffusion, H=4, K=5, return_steps=True)
     torch.testing.assert_close(steps, steps_big, rtol=0, atol=1e-6)
-    log = []
-    refine(mlp, x, y_bar, diffusion, H=4, K=5, chunk_rows=12, callback=log.append)
-    assert [(d["chunk"], d["step"]) for d in log] == [(c, s) for c in range(2) for s in range(5)]
-    assert log[0]["chunks"] == 2 and log[0]["rows"] == (0, 6) and log[-1]["rows"] == (6, 12)
 
 
 def test_bf16_close_to_fp32(diffusion, mlp):

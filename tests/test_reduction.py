@@ -5,13 +5,8 @@ from __future__ import annotations
 import pytest
 import torch
 
-from drpose.diffusion import (
-    REDUCTIONS,
-    aggregate_jpma,
-    average,
-    oracle_best_joint,
-    oracle_best_pose,
-)
+from drpose.diffusion import aggregate_jpma, average, oracle_best_joint, oracle_best_pose
+from drpose.evaluator import REDUCERS
 from drpose.geometry.calibration import load_cameras, packaged_h36m_cameras
 from drpose.geometry.cameras import project_to_2d
 
@@ -107,17 +102,15 @@ def test_oracles_never_worse_than_any_hypothesis():
     assert torch.all(torch.linalg.norm(average(hyps) - target, dim=-1).mean(-1) <= mpjpe_h.mean(1) + 1e-12)
 
 
-def test_registry_flags_and_dispatch():
-    assert {k: r.oracle for k, r in REDUCTIONS.items()} == {
-        "p_agg": False, "j_agg": False, "oracle_p_best": True, "oracle_j_best": True,
-    }
+def test_evaluator_reducers_dispatch_to_the_reductions():
     hyps, target = rand(2, 3, 17, 3, seed=5), rand(2, 17, 3, seed=6)
-    inputs = {"target": target, "x_2d": rand(2, 17, 2, seed=7), "root": torch.tensor([[0, 0, 5.0]] * 2,
-              dtype=torch.float64), "camera": pinhole(1.0).expand(2, 9)}
-    assert torch.equal(REDUCTIONS["oracle_j_best"](hyps, **inputs), oracle_best_joint(hyps, target))
-    assert torch.equal(REDUCTIONS["p_agg"](hyps, **inputs), average(hyps))
-    with pytest.raises(KeyError, match=r"reduction aggregate_jpma needs input\(s\) \['camera'\]"):
-        REDUCTIONS["j_agg"](hyps, x_2d=inputs["x_2d"], root=inputs["root"])
+    batch = {"pose_3d": target, "pose_2d": rand(2, 17, 2, seed=7), "root": torch.tensor([[0, 0, 5.0]] * 2,
+             dtype=torch.float64), "camera": pinhole(1.0).expand(2, 9)}
+    assert torch.equal(REDUCERS["oracle_j_best"](hyps, batch), oracle_best_joint(hyps, target))
+    assert torch.equal(REDUCERS["oracle_p_best"](hyps, batch), oracle_best_pose(hyps, target))
+    assert torch.equal(REDUCERS["p_agg"](hyps, batch), average(hyps))
+    expected = aggregate_jpma(hyps, batch["pose_2d"], batch["root"], batch["camera"])
+    assert torch.equal(REDUCERS["j_agg"](hyps, batch), expected)
 
 
 def test_shape_errors():

@@ -11,6 +11,7 @@ from matplotlib.colors import to_rgba
 
 from drpose import vis
 from drpose.geometry.skeleton import LEFT, RIGHT
+from helpers import plot_pose_grid
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 # A person standing in front of the camera, camera frame in metres (y points down): head up, feet down.
@@ -101,15 +102,15 @@ def test_plot_poses_3d_shape_errors() -> None:
 def test_pose_grid(tmp_path) -> None:
     samples = [{"initial": STANDING, "refined": STANDING, "hypotheses": hypotheses(2), "ground_truth": STANDING,
                 "title": f"sample {i}"} for i in range(2)]
-    fig = vis.plot_pose_grid(samples, tmp_path / "grid.png")
+    fig = plot_pose_grid(samples, tmp_path / "grid.png")
     assert (tmp_path / "grid.png").read_bytes()[:8] == PNG_MAGIC
     assert len(fig.axes) == 6
     assert [len(ax.lines) for ax in fig.axes] == [16, 48, 16] * 2
     assert fig.axes[3].get_title() == "sample 1\nInitial"
     with pytest.raises(ValueError, match=r"sample 1 has panels \['initial'\] but sample 0 has"):
-        vis.plot_pose_grid([samples[0], {"initial": STANDING}], tmp_path / "bad.png")
+        plot_pose_grid([samples[0], {"initial": STANDING}], tmp_path / "bad.png")
     with pytest.raises(KeyError, match=r"sample 0: unknown keys \['gt'\]"):
-        vis.plot_pose_grid([{"initial": STANDING, "gt": STANDING}], tmp_path / "bad.png")
+        plot_pose_grid([{"initial": STANDING, "gt": STANDING}], tmp_path / "bad.png")
     assert not (tmp_path / "bad.png").exists()
 
 

@@ -6,6 +6,5 @@ data_dir: ${paths.shared_dir}/data
 # Public Human3.6M calibration carried in the package: the embedded default needs no download.
 h36m_cameras: ${drpose_asset:h36m_cameras.json}
 cache_dir: ${paths.root_dir}/.cache
-checkpoint_dir: ${paths.root_dir}/checkpoints
 log_dir: ${paths.root_dir}/outputs
 output_dir: ${hydra:runtime.output_dir}

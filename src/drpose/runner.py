@@ -118,7 +118,7 @@ def load_state(module: torch.nn.Module, state: dict[str, torch.Tensor], path: Pa
     module.load_state_dict(state)
 
 
-def load_drpose(path: str | Path, cfg_overrides: dict[str, Any] | None = None) -> tuple[DRPoseModule, dict[str, Any]]:
+def load_drpose(path: str | Path) -> tuple[DRPoseModule, dict[str, Any]]:
     """A DRPoseModule from an exported ``refiner.ckpt``/``predictor.ckpt`` or a Lightning checkpoint."""
     path = Path(path)
     ckpt = load_checkpoint(path)
@@ -131,8 +131,6 @@ def load_drpose(path: str | Path, cfg_overrides: dict[str, Any] | None = None) -
         kind = ckpt.get("kind") or (hparams.get("kind") if isinstance(hparams, dict) else None)
         if kind == "predictor":
             cfg = {**cfg, "refiner": {"name": "none"}}
-        if cfg_overrides:
-            cfg = {**cfg, **cfg_overrides}
         module = DRPoseModule(cfg)
         what = f"predictor={cfg['predictor']['name']} refiner={cfg['refiner']['name']}"
     except (KeyError, TypeError, ValueError, AttributeError) as err:

@@ -6,6 +6,8 @@ import argparse
 import csv
 from pathlib import Path
 
+from drpose.reduction_names import REDUCTION_NAMES
+
 
 def read_summary(sweep_dir: str | Path) -> list[dict[str, str]]:
     path = Path(sweep_dir) / "summary.csv"
@@ -32,8 +34,7 @@ def table5(rows: list[dict[str, str]], metric: str = "mpjpe") -> str:
     by = {(int(_key(r, "H")), int(_key(r, "K"))): r for r in rows if _key(r, "H")}
     head = "| strategy | " + " | ".join(f"H={h}, K={k}" for h, k in grid) + " |"
     lines = [head, "|---|" + "---|" * len(grid)]
-    names = [("Average (P-Agg)", "p_agg"), ("Aggregate (J-Agg, JPMA)", "j_agg"),
-             ("oracle: best pose of H (P-Best)", "oracle_p_best"), ("oracle: best joint of H (J-Best)", "oracle_j_best")]
+    names = [(r.table_label, key) for key, r in REDUCTION_NAMES.items()]
     for label, mode in names:
         lines.append(f"| {label} | " + " | ".join(_num(by[g].get(f"{mode}/{metric}")) for g in grid) + " |")
     note = "last sampling step"

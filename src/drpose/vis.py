@@ -72,25 +72,6 @@ def plot_poses_3d(
     return fig
 
 
-def plot_pose_grid(samples: list[dict[str, Any]], path: str | Path) -> Figure:
-    """A few fixed samples, one row each (keys of :data:`SAMPLE_KEYS`; ``initial`` required)."""
-    if not samples:
-        raise ValueError("plot_pose_grid: no samples given")
-    rows = [_panels(_sample_arrays(s, f"plot_pose_grid: sample {i}")) for i, s in enumerate(samples)]
-    kinds = [[kind for kind, *_ in row] for row in rows]
-    for i, row_kinds in enumerate(kinds):
-        if row_kinds != kinds[0]:
-            raise ValueError(f"plot_pose_grid: sample {i} has panels {row_kinds} but sample 0 has {kinds[0]}; "
-                             f"give every sample the same pose kinds")
-    fig = _new_figure(len(rows), len(rows[0]))
-    for r, (sample, panels) in enumerate(zip(samples, rows)):
-        axes = _draw_row(fig, r, len(rows), panels)
-        if sample.get("title"):
-            axes[0].set_title(f"{sample['title']}\n{axes[0].get_title()}", fontsize=9)
-    save_figure(fig, path)
-    return fig
-
-
 def plot_error_vs_hk(summary_csv: str | Path, metric: str = "j_agg/mpjpe", path: str | Path | None = None) -> Figure:
     """Error against the number of hypotheses H, one line per number of DDIM steps K.
 

@@ -1,435 +1,32 @@
-"""Synthetic embedded dataset: smooth, plausible pose sequences from a joint-angle model (SPEC section 2).
+"""Synthetic embedded dataset: smooth, plausible pose sequences from a joint-angle model.
 
 The generator drives a kinematic chain of the Human3.6M-17 skeleton with joint angles (sinusoids of the
-motion plus Gaussian-smoothed noise), clipped to :data:`JOINT_LIMITS_DEG`; bones have Human3.6M-like
-lengths scaled per subject and stay rigid. World frame: metres, z up, floor at z = 0; the root stays
-within ``volume_radius`` of the capture-volume centre. :class:`SyntheticDataModule` turns it into
-VideoPose3D files seen by the Human3.6M cameras (exact and detector-like 2D) and reads them back.
-
-Body frame of the angle model: x forward, y left, z up. Positive angles: flexion moves a thigh or an
-upper arm forwards, a knee bends its shin backwards, an elbow bends its forearm forwards, abduction
-moves a limb outwards, pelvis pitch and spine bend lean the body forwards.
+motion plus Gaussian-smoothed noise), clipped to joint limits; bones have Human3.6M-like lengths scaled per
+subject and stay rigid (:mod:`drpose.data.synthetic_body`; motions and clips:
+:mod:`drpose.data.synthetic_motions`). World frame: metres, z up, floor at z = 0; the root stays within
+``volume_radius`` of the capture-volume centre. :class:`SyntheticDataModule` turns it into VideoPose3D files
+seen by the Human3.6M cameras (exact and detector-like 2D) and reads them back.
 """
 
 from __future__ import annotations
 
 import sys
-import zlib
-from collections.abc import Callable, Mapping, Sequence
-from dataclasses import asdict, dataclass
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-from scipy.ndimage import gaussian_filter1d
-
 from drpose.data import mocap as mocap_module
+from drpose.data import synthetic_body, synthetic_motions
 from drpose.data.detector_noise import DetectorNoiseConfig
 from drpose.data.mocap import DERIVING_MODULES, config_from_mapping, write_2d_files
 from drpose.data.pose_file import write_pose_file
+from drpose.data.synthetic_motions import SyntheticConfig, generate_synthetic
 from drpose.data.validation import PoseDataError, require_file, require_known
 from drpose.data.videopose import VideoPoseDataModule
 from drpose.geometry.calibration import load_cameras
-from drpose.geometry.skeleton import NUM_JOINTS
 from drpose.io import code_digest, digest, file_digest
 
-MOTIONS = ("Walk", "Jog", "Wave", "Squat", "Turn", "Reach")
-
-# Mean Human3.6M-like bone lengths in metres, by child joint (parent in skeleton.PARENTS).
-BONE_LENGTHS_M = {
-    1: 0.133, 2: 0.445, 3: 0.445,  # Hip-RHip, RHip-RKnee, RKnee-RFoot
-    4: 0.133, 5: 0.445, 6: 0.445,  # left leg
-    7: 0.233, 8: 0.257, 9: 0.121, 10: 0.115,  # Spine, Thorax, Neck/Nose, Head
-    11: 0.151, 12: 0.278, 13: 0.251,  # LShoulder, LElbow, LWrist
-    14: 0.151, 15: 0.278, 16: 0.251,  # right arm
-}
-_MIRROR_BONE = {1: 4, 2: 5, 3: 6, 14: 11, 15: 12, 16: 13}  # right bone -> left bone (same length)
-
-# Joint-angle limits in degrees; every generated angle is clipped to them.
-JOINT_LIMITS_DEG = {
-    "pelvis_pitch": (-15.0, 70.0), "pelvis_roll": (-15.0, 15.0),
-    "hip_flex": (-30.0, 125.0), "hip_abd": (-15.0, 45.0), "knee": (0.0, 150.0),
-    "spine_bend": (-25.0, 60.0), "spine_lat": (-30.0, 30.0), "spine_twist": (-45.0, 45.0),
-    "head_pitch": (-40.0, 50.0), "head_yaw": (-70.0, 70.0),
-    "shoulder_flex": (-50.0, 180.0), "shoulder_abd": (-10.0, 160.0), "shoulder_rot": (-60.0, 90.0),
-    "elbow": (0.0, 150.0),
-}
-SIDED = ("hip_flex", "hip_abd", "knee", "shoulder_flex", "shoulder_abd", "shoulder_rot", "elbow")
-ANGLE_NAMES = tuple(
-    [a for a in JOINT_LIMITS_DEG if a not in SIDED] + [f"{a}_{s}" for a in SIDED for s in ("l", "r")]
-)
-ANKLE_HEIGHT_M = 0.08  # ankle joint above the floor when the foot is on it
-_NECK_TILT = np.deg2rad(25.0)  # Neck/Nose sits forwards of the thorax-up axis
-_HEAD_TILT = np.deg2rad(-10.0)  # the head top slightly behind the nose
-_SHOULDER_DROP = 0.1  # shoulders slightly below the thorax
-
-
-@dataclass(frozen=True)
-class SyntheticConfig:
-    """Everything the generated 3D depends on (hashed by :class:`SyntheticDataModule` for its cache)."""
-
-    fps: float = 50.0
-    frames_per_clip: int = 50
-    motions: tuple[str, ...] = MOTIONS
-    height_std: float = 0.05  # per-subject overall scale, relative std
-    bone_std: float = 0.03  # per-subject, per-bone relative std (left/right alike)
-    angle_noise_deg: float = 3.0  # std of the smoothed noise added to every joint angle
-    angle_noise_smooth_s: float = 0.15  # Gaussian smoothing of that noise, seconds
-    volume_center: tuple[float, float] = (0.0, 0.0)  # world x, y of the capture-volume centre, metres
-    volume_radius: float = 1.5  # the root stays within this distance of the centre, metres
-
-    def __post_init__(self) -> None:
-        unknown = [m for m in self.motions if m not in MOTION_MODELS]
-        if unknown or not self.motions:
-            raise ValueError(f"SyntheticConfig.motions: unknown {unknown}; choose from {list(MOTION_MODELS)}")
-        if self.frames_per_clip < 2 or self.fps <= 0:
-            raise ValueError(
-                f"SyntheticConfig: need frames_per_clip >= 2 and fps > 0, "
-                f"found {self.frames_per_clip} and {self.fps}"
-            )
-
-
-@dataclass
-class _Clip:
-    """Angle curves (degrees, (N,) each) plus the root path of one clip."""
-
-    angles: dict[str, np.ndarray]
-    heading: np.ndarray  # (N,) degrees, yaw of the body's forward axis from world x
-    path_xy: np.ndarray | None = None  # (N, 2) root path; None = feet planted at a random spot
-    bounce: np.ndarray | None = None  # (N,) extra root height, metres (flight phase of a jog)
-
-
-def _rot(axis: int, deg: np.ndarray) -> np.ndarray:
-    """Rotation matrices (N, 3, 3) about world axis 0 (x), 1 (y) or 2 (z) by ``deg`` degrees."""
-    a = np.deg2rad(deg)
-    c, s = np.cos(a), np.sin(a)
-    out = np.zeros(a.shape + (3, 3))
-    i, j = [(1, 2), (2, 0), (0, 1)][axis]
-    out[..., axis, axis] = 1.0
-    out[..., i, i], out[..., i, j], out[..., j, i], out[..., j, j] = c, -s, s, c
-    return out
-
-
-def _apply(r: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Rotate one vector (3,) by rotations (N, 3, 3) -> (N, 3)."""
-    return r @ np.asarray(v, dtype=np.float64)
-
-
-def _rx(deg: np.ndarray) -> np.ndarray:
-    """Rotations (N, 3, 3) about x."""
-    return _rot(0, deg)
-
-
-def _ry(deg: np.ndarray) -> np.ndarray:
-    """Rotations (N, 3, 3) about y."""
-    return _rot(1, deg)
-
-
-def _rz(deg: np.ndarray) -> np.ndarray:
-    """Rotations (N, 3, 3) about z."""
-    return _rot(2, deg)
-
-
-def _unit_xz(tilt: float) -> np.ndarray:
-    """Unit vector tilted forwards from the up axis by ``tilt`` radians."""
-    return np.array([np.sin(tilt), 0.0, np.cos(tilt)])
-
-
-def forward_kinematics(
-    angles: Mapping[str, np.ndarray], heading_deg: np.ndarray, bones: Mapping[int, float]
-) -> np.ndarray:
-    """Joint positions (N, 17, 3) relative to the root, world-aligned, from angle curves in degrees."""
-    pos = np.zeros(heading_deg.shape + (NUM_JOINTS, 3))
-    pelvis = _rz(heading_deg) @ _ry(angles["pelvis_pitch"]) @ _rx(angles["pelvis_roll"])  # (N, 3, 3)
-    down, up = np.array([0.0, 0.0, -1.0]), np.array([0.0, 0.0, 1.0])
-    for side, (hip, knee, foot), lateral in (("r", (1, 2, 3), -1.0), ("l", (4, 5, 6), 1.0)):
-        pos[:, hip] = _apply(pelvis, [0.0, lateral * bones[hip], 0.0])
-        thigh = pelvis @ _rx(lateral * angles[f"hip_abd_{side}"]) @ _ry(-angles[f"hip_flex_{side}"])
-        pos[:, knee] = pos[:, hip] + _apply(thigh, bones[knee] * down)
-        shin = thigh @ _ry(angles[f"knee_{side}"])  # knee flexion swings the shin backwards
-        pos[:, foot] = pos[:, knee] + _apply(shin, bones[foot] * down)
-    half = {k: angles[k] / 2 for k in ("spine_twist", "spine_bend", "spine_lat")}
-    segment = _rz(half["spine_twist"]) @ _ry(half["spine_bend"]) @ _rx(half["spine_lat"])  # half per segment
-    lower = pelvis @ segment
-    pos[:, 7] = _apply(lower, bones[7] * up)
-    chest = lower @ segment
-    pos[:, 8] = pos[:, 7] + _apply(chest, bones[8] * up)
-    head = chest @ _rz(angles["head_yaw"]) @ _ry(angles["head_pitch"])
-    pos[:, 9] = pos[:, 8] + _apply(head, bones[9] * _unit_xz(_NECK_TILT))
-    pos[:, 10] = pos[:, 9] + _apply(head, bones[10] * _unit_xz(_HEAD_TILT))
-    for side, (sho, elb, wri), lateral in (("l", (11, 12, 13), 1.0), ("r", (14, 15, 16), -1.0)):
-        clavicle = np.array([0.0, lateral, -_SHOULDER_DROP]) / np.hypot(1.0, _SHOULDER_DROP)
-        pos[:, sho] = pos[:, 8] + _apply(chest, bones[sho] * clavicle)
-        upper = (
-            chest @ _rx(lateral * angles[f"shoulder_abd_{side}"]) @ _ry(-angles[f"shoulder_flex_{side}"])
-            @ _rz(lateral * angles[f"shoulder_rot_{side}"])
-        )
-        pos[:, elb] = pos[:, sho] + _apply(upper, bones[elb] * down)
-        fore = upper @ _ry(-angles[f"elbow_{side}"])  # elbow flexion swings the forearm forwards
-        pos[:, wri] = pos[:, elb] + _apply(fore, bones[wri] * down)
-    return pos
-
-
-# --- motion models: each returns a _Clip of angle curves (degrees) for times t (seconds) -------------
-
-def _rest(n: int, rng: np.random.Generator) -> dict[str, np.ndarray]:
-    """A relaxed standing posture with a little per-clip variation."""
-    base = {
-        "pelvis_pitch": rng.uniform(-2, 4), "pelvis_roll": 0.0, "spine_bend": rng.uniform(0, 5),
-        "spine_lat": 0.0, "spine_twist": 0.0, "head_pitch": rng.uniform(-5, 12),
-        "head_yaw": rng.uniform(-20, 20),
-    }
-    for s in "lr":
-        base |= {
-            f"hip_flex_{s}": rng.uniform(0, 6), f"hip_abd_{s}": rng.uniform(2, 8),
-            f"knee_{s}": rng.uniform(2, 8),
-            f"shoulder_flex_{s}": rng.uniform(-5, 10), f"shoulder_abd_{s}": rng.uniform(5, 15),
-            f"shoulder_rot_{s}": rng.uniform(-10, 20), f"elbow_{s}": rng.uniform(8, 25),
-        }
-    return {k: np.full(n, float(v)) for k, v in base.items()}
-
-
-def _circle_path(
-    t: np.ndarray, speed: float, radius: float, rng: np.random.Generator, cfg: SyntheticConfig
-) -> tuple[np.ndarray, np.ndarray, float]:
-    """Root path (N, 2) on a circle around the volume centre (as Human3.6M walks), the tangent heading
-    (N,) and the roll (degrees) that leans the body into the curve: atan(v^2 / (g r))."""
-    direction = rng.choice([-1.0, 1.0])  # +1: anticlockwise, the centre on the left
-    theta = rng.uniform(0, 2 * np.pi) + direction * speed * t / radius  # (N,)
-    xy = np.asarray(cfg.volume_center) + radius * np.stack([np.cos(theta), np.sin(theta)], axis=-1)
-    lean = -direction * np.rad2deg(np.arctan(speed**2 / (9.81 * radius)))  # roll < 0 leans left
-    return xy, np.rad2deg(theta + direction * np.pi / 2), float(lean)
-
-
-def _gait(t: np.ndarray, rng: np.random.Generator, cfg: SyntheticConfig, run: bool) -> _Clip:
-    """Walking or jogging along a circle: legs and arms in antiphase, knees bending in the swing."""
-    n = len(t)
-    a = _rest(n, rng)
-    freq = rng.uniform(1.3, 1.5) if run else rng.uniform(0.8, 1.0)  # strides per second
-    speed = rng.uniform(1.8, 2.5) if run else freq * rng.uniform(1.2, 1.5)  # m/s
-    ph = 2 * np.pi * freq * t + rng.uniform(0, 2 * np.pi)
-    hip_amp = rng.uniform(30, 40) if run else rng.uniform(18, 25)
-    knee_amp = rng.uniform(70, 90) if run else rng.uniform(45, 60)
-    arm_amp = rng.uniform(25, 40) if run else rng.uniform(10, 25)
-    for s, off in (("r", 0.0), ("l", np.pi)):
-        a[f"hip_flex_{s}"] = (15 if run else 8) + hip_amp * np.sin(ph + off)
-        # The knee bends most in mid-swing, a little before the hip's peak flexion.
-        a[f"knee_{s}"] = (15 if run else 5) + knee_amp * ((1 + np.sin(ph + off + 0.9)) / 2) ** 2
-        a[f"shoulder_flex_{s}"] = (10 if run else 3) + arm_amp * np.sin(ph + off + np.pi)  # opposite arm
-        a[f"elbow_{s}"] = (rng.uniform(75, 95) if run else a[f"elbow_{s}"]) + 8 * np.sin(ph + off + np.pi)
-    a["spine_twist"] = -rng.uniform(3, 8) * np.sin(ph)
-    a["pelvis_roll"] = rng.uniform(1, 4) * np.sin(2 * ph)
-    if run:
-        a["spine_bend"] = a["spine_bend"] + rng.uniform(5, 12)
-    radius = (rng.uniform(0.7, 0.9) if run else rng.uniform(0.45, 0.85)) * cfg.volume_radius
-    xy, heading, lean = _circle_path(t, speed, radius, rng, cfg)
-    a["pelvis_roll"] = a["pelvis_roll"] + lean
-    heading = heading + rng.uniform(2, 5) * np.sin(ph)  # pelvis yaw oscillation
-    # Flight while the legs are spread most (half of each step): the root rises above floor contact.
-    bounce = rng.uniform(0.02, 0.05) * np.maximum(-np.cos(2 * ph), 0.0) ** 2 if run else None
-    return _Clip(a, heading, xy, bounce)
-
-
-def _walk(t: np.ndarray, rng: np.random.Generator, cfg: SyntheticConfig) -> _Clip:
-    """Walking along a circle around the volume centre."""
-    return _gait(t, rng, cfg, run=False)
-
-
-def _jog(t: np.ndarray, rng: np.random.Generator, cfg: SyntheticConfig) -> _Clip:
-    """Jogging along a circle, with a flight phase."""
-    return _gait(t, rng, cfg, run=True)
-
-
-def _wave(t: np.ndarray, rng: np.random.Generator, cfg: SyntheticConfig) -> _Clip:
-    """Waving with one or both raised arms, or swinging both arms forwards and back."""
-    a = _rest(len(t), rng)
-    style = rng.choice(["left", "right", "both", "swing"])
-    freq = rng.uniform(1.5, 2.5)
-    ph = 2 * np.pi * freq * t + rng.uniform(0, 2 * np.pi)
-    if style == "swing":
-        amp, freq_swing = rng.uniform(30, 70), rng.uniform(0.6, 1.2)
-        sw = 2 * np.pi * freq_swing * t + rng.uniform(0, 2 * np.pi)
-        a["shoulder_flex_l"] = 15 + amp * np.sin(sw)
-        a["shoulder_flex_r"] = 15 + amp * np.sin(sw + rng.choice([0.0, np.pi]))
-    else:
-        for s in ("lr" if style == "both" else style[0]):
-            a[f"shoulder_abd_{s}"] = np.full(len(t), rng.uniform(70, 120))
-            a[f"shoulder_flex_{s}"] = np.full(len(t), rng.uniform(0, 40))
-            a[f"shoulder_rot_{s}"] = np.full(len(t), rng.uniform(50, 90))  # forearm up
-            a[f"elbow_{s}"] = rng.uniform(40, 70) + rng.uniform(20, 35) * np.sin(ph)
-    a["pelvis_roll"] = rng.uniform(0, 3) * np.sin(2 * np.pi * 0.5 * t + rng.uniform(0, 2 * np.pi))
-    return _Clip(a, np.full(len(t), rng.uniform(0, 360)))
-
-
-def _squat(t: np.ndarray, rng: np.random.Generator, cfg: SyntheticConfig) -> _Clip:
-    """Down-and-up, from a knee-led squat (mix 0) to a hip-led bend with straight legs (mix 1)."""
-    a = _rest(len(t), rng)
-    g = (1 - np.cos(2 * np.pi * rng.uniform(0.4, 0.8) * t + rng.uniform(0, 2 * np.pi))) / 2  # (N,) in [0, 1]
-    depth, mix = rng.uniform(0.5, 1.0) * g, rng.uniform(0, 1)
-    pitch = depth * (25 + 35 * mix)
-    # Hip flexion relative to the pelvis = thigh's forward angle in the world + pelvis pitch.
-    thigh_world = depth * (85 * (1 - mix) + 5 * mix)
-    knee = depth * (120 * (1 - mix) + 10 * mix)
-    bend = depth * (10 + 25 * mix)
-    a["pelvis_pitch"] = a["pelvis_pitch"] + pitch
-    a["spine_bend"] = a["spine_bend"] + bend
-    a["head_pitch"] = a["head_pitch"] - 0.5 * (pitch + bend) * (1 - mix)  # look ahead while squatting
-    for s in "lr":
-        a[f"hip_flex_{s}"] = a[f"hip_flex_{s}"] + thigh_world + pitch
-        a[f"knee_{s}"] = a[f"knee_{s}"] + knee
-        # Arms forwards for balance in a squat, hanging down (world vertical) in a bend.
-        balance = depth * rng.uniform(40, 90) * (1 - mix)
-        a[f"shoulder_flex_{s}"] = a[f"shoulder_flex_{s}"] + balance + mix * (pitch + bend)
-    return _Clip(a, np.full(len(t), rng.uniform(0, 360)))
-
-
-def _turn(t: np.ndarray, rng: np.random.Generator, cfg: SyntheticConfig) -> _Clip:
-    """Turning in place with small steps."""
-    a = _rest(len(t), rng)
-    u = t / max(t[-1], 1e-9)
-    turn = rng.choice([-1.0, 1.0]) * rng.uniform(90, 240)
-    heading = rng.uniform(0, 360) + turn * (1 - np.cos(np.pi * u)) / 2
-    ph = 2 * np.pi * rng.uniform(1.5, 2.0) * t + rng.uniform(0, 2 * np.pi)
-    for s, off in (("r", 0.0), ("l", np.pi)):
-        a[f"hip_flex_{s}"] = a[f"hip_flex_{s}"] + 12 * np.maximum(np.sin(ph + off), 0.0) ** 2
-        a[f"knee_{s}"] = a[f"knee_{s}"] + 25 * np.maximum(np.sin(ph + off), 0.0) ** 2
-        a[f"shoulder_flex_{s}"] = a[f"shoulder_flex_{s}"] + 6 * np.sin(ph + off + np.pi)
-    a["spine_twist"] = np.sign(turn) * rng.uniform(0, 12) * np.sin(np.pi * u)  # the torso leads the turn
-    a["head_yaw"] = np.sign(turn) * rng.uniform(0, 25) * np.sin(np.pi * u)  # the head looks into it
-    return _Clip(a, heading)
-
-
-def _reach(t: np.ndarray, rng: np.random.Generator, cfg: SyntheticConfig) -> _Clip:
-    """One arm reaching out to a random direction and back."""
-    a = _rest(len(t), rng)
-    g = (1 - np.cos(2 * np.pi * rng.uniform(0.5, 1.0) * t + rng.uniform(0, 2 * np.pi))) / 2
-    s = rng.choice(["l", "r"])
-    flex, abd = rng.uniform(30, 160), rng.uniform(0, 70)
-    a[f"shoulder_flex_{s}"] = a[f"shoulder_flex_{s}"] * (1 - g) + flex * g
-    a[f"shoulder_abd_{s}"] = a[f"shoulder_abd_{s}"] * (1 - g) + abd * g
-    a[f"shoulder_rot_{s}"] = a[f"shoulder_rot_{s}"] * (1 - g) + rng.uniform(-30, 30) * g
-    a[f"elbow_{s}"] = 70 * (1 - g) + rng.uniform(0, 20) * g  # the arm extends towards the target
-    a["spine_twist"] = (1 if s == "r" else -1) * rng.uniform(0, 25) * g  # shoulder forwards
-    low = max(0.0, (90 - flex) / 60)  # low reaches bend the trunk
-    a["spine_bend"] = a["spine_bend"] + low * rng.uniform(0, 35) * g
-    a["head_pitch"] = a["head_pitch"] + (90 - flex) / 3 * g
-    for side in "lr":
-        a[f"knee_{side}"] = a[f"knee_{side}"] + low * rng.uniform(0, 30) * g
-        a[f"hip_flex_{side}"] = a[f"hip_flex_{side}"] + low * rng.uniform(0, 20) * g
-    return _Clip(a, np.full(len(t), rng.uniform(0, 360)))
-
-
-MOTION_MODELS: dict[str, Callable[[np.ndarray, np.random.Generator, SyntheticConfig], _Clip]] = {
-    "Walk": _walk, "Jog": _jog, "Wave": _wave, "Squat": _squat, "Turn": _turn, "Reach": _reach,
-}
-
-
-# --- from angle curves to world positions ------------------------------------------------------------
-
-def _smoothed_noise(
-    rng: np.random.Generator, n: int, count: int, std: float, smooth_frames: float
-) -> np.ndarray:
-    """``count`` Gaussian-smoothed noise curves (count, n), each with marginal std ``std``."""
-    white = rng.standard_normal((count, n))
-    if smooth_frames <= 0:
-        return std * white
-    # Smoothing white noise with kernel w leaves a std of sqrt(sum w^2); divide it out.
-    radius = int(4.0 * smooth_frames + 0.5)
-    x = np.arange(-radius, radius + 1)
-    w = np.exp(-0.5 * (x / smooth_frames) ** 2)
-    w /= w.sum()
-    return std / np.sqrt(np.sum(w**2)) * gaussian_filter1d(white, smooth_frames, axis=1, mode="reflect")
-
-
-def clip_to_limits(angles: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
-    """Every angle curve clipped to its range in :data:`JOINT_LIMITS_DEG` (sided names end in _l/_r)."""
-    out = {}
-    for name, curve in angles.items():
-        base = name[:-2] if name[-2:] in ("_l", "_r") else name
-        lo, hi = JOINT_LIMITS_DEG[base]
-        out[name] = np.clip(curve, lo, hi)
-    return out
-
-
-def subject_bones(subject: str, cfg: SyntheticConfig, seed: int) -> dict[int, float]:
-    """Bone lengths (metres, by child joint) of one synthetic person: overall scale x per-bone factors."""
-    rng = np.random.default_rng([seed, zlib.crc32(subject.encode())])
-    scale = 1.0 + np.clip(cfg.height_std * rng.standard_normal(), -3 * cfg.height_std, 3 * cfg.height_std)
-    bones = {}
-    for child in sorted(BONE_LENGTHS_M):
-        if child in _MIRROR_BONE.values():
-            continue  # left bones copy their right twins below
-        factor = 1.0 + np.clip(cfg.bone_std * rng.standard_normal(), -3 * cfg.bone_std, 3 * cfg.bone_std)
-        bones[child] = BONE_LENGTHS_M[child] * scale * factor
-    for right, left in _MIRROR_BONE.items():
-        bones[left] = bones[right]
-    return bones
-
-
-def _place(rel: np.ndarray, clip: _Clip, rng: np.random.Generator, cfg: SyntheticConfig) -> np.ndarray:
-    """World positions (N, 17, 3) from root-relative ones: root path in x, y; lowest point on the floor."""
-    centre = np.asarray(cfg.volume_center, dtype=np.float64)
-    if clip.path_xy is None:
-        # Feet planted: the midpoint of the ankles stays on a random spot of the inner half of the volume.
-        r, phi = 0.5 * cfg.volume_radius * np.sqrt(rng.uniform()), rng.uniform(0, 2 * np.pi)
-        anchor = centre + r * np.array([np.cos(phi), np.sin(phi)])
-        root_xy = anchor - rel[:, [3, 6], :2].mean(axis=1)  # (N, 2)
-    else:
-        root_xy = clip.path_xy
-    far = np.linalg.norm(root_xy - centre, axis=-1).max()
-    if far > cfg.volume_radius:
-        root_xy = centre + (root_xy - centre) * (cfg.volume_radius / far)
-    # Ankles at ANKLE_HEIGHT_M when on the floor, and no joint below the floor (z = 0).
-    lowest_ankle = rel[:, [3, 6], 2].min(axis=1)
-    lowest = rel[:, :, 2].min(axis=1)
-    root_z = np.maximum(ANKLE_HEIGHT_M - lowest_ankle, 0.02 - lowest)  # (N,)
-    if clip.bounce is not None:
-        root_z = root_z + clip.bounce
-    root = np.concatenate([root_xy, root_z[:, None]], axis=-1)  # (N, 3)
-    return rel + root[:, None]
-
-
-def generate_clip(
-    motion: str, bones: Mapping[int, float], cfg: SyntheticConfig, rng: np.random.Generator
-) -> np.ndarray:
-    """One clip of ``motion``: world positions (frames_per_clip, 17, 3) in metres, z up."""
-    t = np.arange(cfg.frames_per_clip) / cfg.fps
-    clip = MOTION_MODELS[motion](t, rng, cfg)
-    noise = _smoothed_noise(
-        rng, len(t), len(ANGLE_NAMES), cfg.angle_noise_deg, cfg.angle_noise_smooth_s * cfg.fps
-    )  # (angles, N)
-    angles = clip_to_limits({k: clip.angles[k] + noise[i] for i, k in enumerate(ANGLE_NAMES)})
-    rel = forward_kinematics(angles, clip.heading, bones)  # (N, 17, 3) root at the origin
-    return _place(rel, clip, rng, cfg)
-
-
-def generate_synthetic(
-    clips_per_subject: Mapping[str, int], config: SyntheticConfig = SyntheticConfig(), seed: int = 0
-) -> dict[str, dict[str, np.ndarray]]:
-    """``positions_3d`` = {subject: {"<Motion> <k>": (N, 17, 3) float32 world metres, z up}}.
-
-    Motions are dealt in turn over the clips of the subjects, in the order given, so every motion gets
-    about the same number of clips; ``k`` counts a subject's clips of one motion from 1. Each person's
-    bones depend on (seed, subject), each clip on (seed, subject, clip name) and the config only.
-    """
-    out: dict[str, dict[str, np.ndarray]] = {}
-    dealt = 0
-    for subject, count in clips_per_subject.items():
-        bones = subject_bones(subject, config, seed)
-        seen: dict[str, int] = {}
-        clips = {}
-        for _ in range(int(count)):
-            motion = config.motions[dealt % len(config.motions)]
-            dealt += 1
-            seen[motion] = seen.get(motion, 0) + 1
-            name = f"{motion} {seen[motion]}"
-            rng = np.random.default_rng([seed, zlib.crc32(subject.encode()), zlib.crc32(name.encode())])
-            clips[name] = generate_clip(motion, bones, config, rng).astype(np.float32)
-        out[subject] = clips
-    return out
-
-
-# --- the DataModule -----------------------------------------------------------------------------------
 
 class SyntheticDataModule(VideoPoseDataModule):
     """The embedded default dataset: synthetic people seen by the Human3.6M cameras (``data=synthetic``).
@@ -440,7 +37,7 @@ class SyntheticDataModule(VideoPoseDataModule):
     ``test_clips``, of ``generator.frames_per_clip`` frames. ``ensure_files`` writes, under
     ``cache_dir/synthetic-<hash of everything the files depend on>/``, the 3D file (metres), the exact
     2D (``keypoints: gt``) and the detector-like 2D (``keypoints: detector``, ``noise_config`` with the
-    fixed ``noise_seed``), in the VideoPose3D layout plus a pickle-free copy (:mod:`drpose.data.mocap`).
+    fixed ``noise_seed``), in the VideoPose3D layout plus a pickle-free copy (:mod:`drpose.data.pose_file`).
     """
 
     def __init__(
@@ -485,7 +82,7 @@ class SyntheticDataModule(VideoPoseDataModule):
         self.motion_seed, self.noise_seed = int(motion_seed), int(noise_seed)
         self.source_camera_file = require_file(camera_file, "camera file (data.camera_file)").resolve()
         key = digest(
-            code_digest(*DERIVING_MODULES, mocap_module, sys.modules[__name__]),
+            code_digest(*DERIVING_MODULES, mocap_module, synthetic_body, synthetic_motions, sys.modules[__name__]),
             self.config, self.motion_seed, list(self.clips_per_subject.items()),
             file_digest(self.source_camera_file), self.noise_config, self.noise_seed,
         )

@@ -95,25 +95,6 @@ def _check_symmetry(path: Path, metadata: Any) -> None:
         )
 
 
-def read_videopose(
-    file_3d: str | Path,
-    file_2d: str | Path,
-    cameras: CameraSource,
-    *,
-    subjects: Sequence[str],
-    units_to_m: float,
-    actions: Sequence[str] | None = None,
-    camera_ids: Sequence[int | str] | None = None,
-    stride: int = 1,
-    skip: Iterable[tuple[str, str]] = (),
-) -> PoseArrays:
-    """Read the rows of ``subjects`` from a VideoPose3D 3D/2D file pair. See :func:`videopose_arrays`."""
-    return videopose_arrays(
-        load_videopose_files(file_3d, file_2d), cameras, subjects=subjects, units_to_m=units_to_m,
-        actions=actions, camera_ids=camera_ids, stride=stride, skip=skip,
-    )
-
-
 def videopose_arrays(
     files: VideoPoseFiles,
     cameras: CameraSource,

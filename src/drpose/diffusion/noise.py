@@ -94,23 +94,3 @@ def row_noise(
     u2 = (h & _MASK32).double() * 2.0**-32
     z = torch.sqrt(-2.0 * torch.log(u1)) * torch.cos((2.0 * math.pi) * u2)  # (N, E)
     return z.to(dtype).view(-1, *shape)
-
-
-def hypothesis_noise(
-    seed: int,
-    sample_ids: torch.Tensor,
-    H: int,
-    step: int,
-    shape: Sequence[int] = (17, 3),
-    device: torch.device | str | None = None,
-    dtype: torch.dtype = torch.float32,
-) -> torch.Tensor:
-    """Noise of hypotheses 0..H-1 of each sample at one step: (B,) ids -> (B, H, *shape)."""
-    _check_ids("hypothesis_noise: sample_ids", sample_ids)
-    if not isinstance(H, int) or H < 1:
-        raise ValueError(f"hypothesis_noise: H must be an int >= 1, got {H!r}")
-    ids = sample_ids.to(device) if device is not None else sample_ids
-    B = ids.shape[0]
-    rows_sample = ids.repeat_interleave(H)  # (B*H,)
-    rows_hyp = torch.arange(H, dtype=torch.int64, device=ids.device).repeat(B)  # (B*H,)
-    return row_noise(seed, rows_sample, rows_hyp, step, shape, dtype).view(B, H, *shape)

@@ -1,14 +1,11 @@
 """Reducing H hypotheses (B, H, J, 3) to one pose (B, J, 3) (docs/method.md#reductions-and-metrics).
 
+Their names (results.json key, long name, Table 5 label) are in :mod:`drpose.reduction_names`.
 ``p_agg`` and ``j_agg`` are deployable; ``oracle_p_best`` and ``oracle_j_best`` read the ground truth and
 must be labelled as oracles wherever their numbers are shown.
 """
 
 from __future__ import annotations
-
-from collections.abc import Callable
-from dataclasses import dataclass
-from typing import Any
 
 import torch
 
@@ -66,27 +63,3 @@ def oracle_best_joint(hyps: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     _check_target("oracle_best_joint", hyps, target)
     err = torch.linalg.norm(hyps - target[:, None], dim=-1)  # (B, H, J)
     return _pick(hyps, err.argmin(dim=1))
-
-
-@dataclass(frozen=True)
-class Reduction:
-    """A reduction, the inputs it needs besides ``hyps``, and whether it reads the ground truth."""
-
-    fn: Callable[..., torch.Tensor]
-    needs: tuple[str, ...]
-    oracle: bool
-
-    def __call__(self, hyps: torch.Tensor, **inputs: Any) -> torch.Tensor:
-        """Apply to hyps, taking the needed inputs by name from ``inputs`` (extra names are ignored)."""
-        missing = [k for k in self.needs if k not in inputs]
-        if missing:
-            raise KeyError(f"reduction {self.fn.__name__} needs input(s) {missing}; got {sorted(inputs)}")
-        return self.fn(hyps, *(inputs[k] for k in self.needs))
-
-
-REDUCTIONS: dict[str, Reduction] = {
-    "p_agg": Reduction(average, (), oracle=False),
-    "j_agg": Reduction(aggregate_jpma, ("x_2d", "root", "camera"), oracle=False),
-    "oracle_p_best": Reduction(oracle_best_pose, ("target",), oracle=True),
-    "oracle_j_best": Reduction(oracle_best_joint, ("target",), oracle=True),
-}

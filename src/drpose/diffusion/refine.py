@@ -15,7 +15,6 @@ from __future__ import annotations
 import copy
 import warnings
 from collections.abc import Callable
-from typing import Any
 
 import torch
 from torch import nn
@@ -109,7 +108,6 @@ def refine(
     sample_ids: torch.Tensor | None = None,
     chunk_rows: int = 65536,
     return_steps: bool = False,
-    callback: Callable[[dict[str, Any]], None] | None = None,
     precision: str = "fp32",
     method: str = "ddim",
     y_bar_flipped: torch.Tensor | None = None,
@@ -121,7 +119,6 @@ def refine(
     ``y_bar_flipped``: the predictor's output for the flipped 2D, used by the mirrored pass;
     default ``flip_pose(y_bar)``. ``precision="bf16"``: a bf16 copy of refiners with ``casts_inputs`` (bf16 end
     to end), others under autocast; the sampler state stays fp32.
-    ``callback`` gets the sampler's per-step dict plus ``chunk``, ``chunks`` and ``rows`` (start, end).
     """
     sample_ids = _check_inputs(x, y_bar, sample_ids, y_bar_flipped)
     if not isinstance(H, int) or H < 1:
@@ -170,12 +167,9 @@ def refine(
             def fresh_noise(i: int, sid: torch.Tensor = sid, h: torch.Tensor = h) -> torch.Tensor:
                 return row_noise(seed, sid, h, i + 1)  # DDIM step i uses counter step i + 1
 
-            def chunk_callback(info: dict[str, Any], ci: int = ci, r0: int = r0, r1: int = r1) -> None:
-                callback({**info, "chunk": ci, "chunks": n_chunks, "rows": (r0, r1)})
-
             res = sample_fn(
                 denoise, y_T, grid, diffusion.alpha_bar, eta=eta, noise=fresh_noise, clamp=diffusion.clamp,
-                callback=chunk_callback if callback is not None else None, return_steps=return_steps,
+                return_steps=return_steps,
             )
             if return_steps:
                 final, steps = res  # (n, 17, 3), (K, n, 17, 3)

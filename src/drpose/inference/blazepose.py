@@ -2,7 +2,7 @@
 
 BlazePose's 33 landmarks hold the 17 COCO keypoints (same body points, other indices) plus eye corners,
 mouth, hands and feet. The conversion picks those 17 and applies the COCO-17 rule
-(:func:`~drpose.inference.keypoints.coco17_to_h36m17`), so both detectors give the same H36M joints.
+(:func:`~drpose.inference.layouts.coco17_to_h36m17`), so both detectors give the same H36M joints.
 """
 
 from __future__ import annotations

@@ -1,0 +1,5 @@
+"""``python -m drpose.bench``."""
+
+from drpose.bench.cli import main
+
+main()

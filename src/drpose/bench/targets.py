@@ -1,0 +1,46 @@
+"""What the measurements are compared with: the public code's rates (docs/benchmarks.md) and the targets."""
+
+from __future__ import annotations
+
+from typing import Any
+
+# docs/method.md#the-published-code-as-reference: the public code on this kind of machine (2 CPU cores, fp32, 2 threads, flip TTA on), as
+# (rate, batch); DC-GCT is quoted as 1,000-1,300 poses/s, the middle is used. Ratios need the same batch.
+PUBLIC_CODE = {
+    "sampling_H1_K1": (300.0, 512), "sampling_H10_K1": (45.0, 512), "sampling_H1_K10": (57.0, 512),
+    "sampling_H10_K10": (4.8, 512), "training": (250.0, 512), "refiner_pass": (1100.0, 1024),
+    "predictor": (1150.0, 1024),
+}
+# The issue's targets: sampling H=10, K=10 at >= 3x the public code, the refiner at >= 35% of the fp32
+# matmul rate, refiner training at >= 750 samples/s.
+# "Refiner at 35%" is checked twice: one plain refiner pass, and the H=10, K=10 sampler in dense FLOPs.
+TARGETS = {"sampling_H10_K10": 3 * PUBLIC_CODE["sampling_H10_K10"][0], "refiner_fraction_of_fp32_matmul": 0.35,
+           "sampling_H10_K10_dense_fraction_of_fp32_matmul": 0.35, "training": 750.0}
+
+
+def add_comparisons(result: dict[str, Any]) -> None:
+    """Fractions of the matmul rates, ratios to the public code, batched vs naive, targets."""
+    fp32, bf16 = result["machine"]["fp32_matmul_gflops"], result["machine"]["bf16_matmul_gflops"]
+    rows = result["sampling"] + result["scaling"] + [result["refiner"], result["predictor"], result["training"]]
+    for row in rows:
+        row["fraction_of_fp32_matmul"] = row["gflops"] / fp32
+    if result["bf16"] and bf16:
+        result["bf16"]["fraction_of_bf16_matmul"] = result["bf16"]["gflops"] / bf16
+    ours = {f"sampling_H{r['H']}_K{r['K']}": r for r in result["sampling"] if r["precision"] == "fp32"}
+    ours.update(training=result["training"], refiner_pass=result["refiner"], predictor=result["predictor"])
+    rate = lambda row: row.get("poses_per_s", row.get("samples_per_s"))  # noqa: E731
+    result["ratios_vs_public_code"] = {k: rate(ours[k]) / v for k, (v, batch) in PUBLIC_CODE.items()
+                                       if k in ours and ours[k]["batch"] == batch}
+    # Dense FLOPs: what the sampling rows would cost with the conditioning computed for every hypothesis
+    # (2 predictor passes + 2 H K refiner passes per pose, docs/method.md#cost), the work the public code does per pose.
+    per_pass = {"predictor": result["predictor"]["mflop_per_pose"], "refiner": result["refiner"]["mflop_per_pose"]}
+    for row in result["sampling"] + result["scaling"]:
+        row["dense_mflop_per_pose"] = 2 * per_pass["predictor"] + 2 * row["H"] * row["K"] * per_pass["refiner"]
+        row["dense_fraction_of_fp32_matmul"] = row["poses_per_s"] * row["dense_mflop_per_pose"] / 1e3 / fp32
+    naive = result["naive"]
+    result["speedup_vs_naive"] = naive["batched_poses_per_s"] / naive["poses_per_s"]
+    achieved = {"sampling_H10_K10": rate(ours["sampling_H10_K10"]), "training": rate(ours["training"]),
+                "refiner_fraction_of_fp32_matmul": result["refiner"]["fraction_of_fp32_matmul"],
+                "sampling_H10_K10_dense_fraction_of_fp32_matmul":
+                    ours["sampling_H10_K10"]["dense_fraction_of_fp32_matmul"]}
+    result["targets"] = {k: {"target": v, "achieved": achieved[k], "met": achieved[k] >= v} for k, v in TARGETS.items()}

@@ -1,0 +1,62 @@
+"""The missing-joint policy: joints missing or below a confidence threshold are interpolated over time, and
+frames with too many of them are marked invalid (``docs/keypoints.md``)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from drpose.geometry.skeleton import NUM_JOINTS
+
+DEFAULT_CONF_THRESHOLD = 0.3
+DEFAULT_MAX_MISSING_SHARE = 0.5
+
+
+@dataclass(frozen=True)
+class FilledKeypoints:
+    """Keypoints with missing joints interpolated over time, and what was missing."""
+
+    xy: np.ndarray  # (N, 17, 2) pixels
+    missing: np.ndarray  # (N, 17) bool: joint missing or below the confidence threshold in the input
+    valid: np.ndarray  # (N,) bool: frame usable (few enough joints missing, every joint recoverable)
+
+
+def fill_missing(
+    kp: np.ndarray,
+    conf: np.ndarray,
+    threshold: float = DEFAULT_CONF_THRESHOLD,
+    max_missing_share: float = DEFAULT_MAX_MISSING_SHARE,
+    times: np.ndarray | None = None,
+) -> FilledKeypoints:
+    """Fill joints with ``conf < threshold`` (or NaN conf / coordinates) from the same joint over time.
+
+    Linear interpolation between the nearest valid frames (``times``, default the frame index); before the
+    first or after the last valid frame the nearest valid value is held. A frame is invalid when more than
+    ``max_missing_share`` of its joints were missing, or when some joint is missing in every frame.
+    """
+    kp = np.asarray(kp, dtype=np.float64)
+    conf = np.asarray(conf, dtype=np.float64)
+    if kp.ndim != 3 or kp.shape[1:] != (NUM_JOINTS, 2):
+        raise ValueError(f"fill_missing: kp must have shape (N, 17, 2), found {kp.shape}")
+    if conf.shape != kp.shape[:2]:
+        raise ValueError(f"fill_missing: conf must have shape {kp.shape[:2]}, found {conf.shape}")
+    if not 0.0 <= max_missing_share <= 1.0:
+        raise ValueError(f"fill_missing: max_missing_share must be in [0, 1], found {max_missing_share}")
+    if not np.isfinite(threshold):
+        raise ValueError(f"fill_missing: threshold must be a finite number, found {threshold}")
+    n = len(kp)
+    times = np.arange(n, dtype=np.float64) if times is None else np.asarray(times, dtype=np.float64)
+    if times.shape != (n,) or not np.all(np.isfinite(times)) or np.any(np.diff(times) <= 0):
+        raise ValueError(f"fill_missing: times must be {n} finite, strictly increasing values")
+    missing = ~(conf >= threshold) | ~np.all(np.isfinite(kp), axis=-1)  # (N, 17); NaN conf compares False
+    out = kp.copy()
+    for j in np.flatnonzero(missing.any(axis=0)):
+        good = ~missing[:, j]
+        if not good.any():
+            continue  # nothing to interpolate from: every frame is flagged invalid below
+        for c in range(2):
+            out[~good, j, c] = np.interp(times[~good], times[good], kp[good, j, c])
+    unrecoverable = missing.all(axis=0).any()
+    valid = (missing.mean(axis=1) <= max_missing_share) & ~unrecoverable
+    return FilledKeypoints(xy=out, missing=missing, valid=valid)
