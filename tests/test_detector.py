@@ -116,6 +116,7 @@ def predict_cli(tmp_path: Path, ckpt: Path, media: Path) -> tuple[subprocess.Com
     return proc, run
 
 
+@pytest.mark.slow  # trains a tiny model and runs predict.py end to end
 def test_predict_on_a_photo(tmp_path, tiny_refiner_ckpt):
     proc, run = predict_cli(tmp_path, tiny_refiner_ckpt, MEDIA / "basketball1.png")
     with np.load(run / "prediction.npz", allow_pickle=False) as out:
@@ -131,6 +132,7 @@ def test_predict_on_a_photo(tmp_path, tiny_refiner_ckpt):
     assert "person found in 1 of 1 frames" in log and "lifter" in log and "refiner" in log
 
 
+@pytest.mark.slow  # trains a tiny model and runs predict.py end to end
 def test_predict_on_a_video(tmp_path, tiny_refiner_ckpt):
     frames = [f for _, f in zip(range(12), read_frames(MEDIA / "vtest.avi"))]
     clip = tmp_path / "clip.mp4"
