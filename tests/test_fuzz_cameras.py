@@ -55,6 +55,8 @@ def _first_intrinsic(**change) -> bytes:
 @example(_without("extrinsics"))  # was KeyError
 @example(_first_intrinsic(res_w="wide"))  # was a bare int() ValueError
 @example(_first_intrinsic(center={"x": 1}))  # was a tuple of dict keys
+@example(_first_intrinsic(focal_length=[1.7e308, 1.7e308]))  # f * 2 / w overflowed to inf
+@example(json.dumps({**SEED, "extrinsics": {}}).encode())  # no subject: loaded as no cameras
 def test_camera_files_load_or_name_the_file(raw) -> None:
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / "cameras.json"

@@ -37,6 +37,9 @@ def load_cameras(path: str | Path, translation_scale: float = 1e-3) -> dict[str,
         raise ValueError(f"camera file {path}: expected {{'intrinsics': [camera, ...], 'extrinsics': {{subject: "
                          f"[camera, ...]}}}}, found {found}")
     intr = data["intrinsics"]
+    if not intr or not data["extrinsics"]:
+        raise ValueError(f"camera file {path}: expected at least one camera in 'intrinsics' and one subject in "
+                         f"'extrinsics', found {len(intr)} and {len(data['extrinsics'])}")
     cams: dict[str, list[Camera]] = {}
     for subject, extr in data["extrinsics"].items():
         if not isinstance(extr, list) or len(extr) != len(intr):
@@ -78,9 +81,15 @@ def _camera(path: Path, subject: str, k: int, i: Any, e: Any, translation_scale:
             raise ValueError(f"camera file {path}: {where} '{key}' must be a positive integer, found {v!r:.40}")
         size[key] = v
     extr = {key: _values(path, f"extrinsics[{subject!r}][{k}]", e, key, n, rule) for key, n, rule in _EXTRINSICS}
-    return Camera(
+    cam = Camera(
         id=str(i.get("id", k)), center=intr["center"], focal_length=intr["focal_length"],
         radial=intr["radial_distortion"], tangential=intr["tangential_distortion"],
         res_w=size["res_w"], res_h=size["res_h"], orientation=extr["orientation"],
         translation=tuple(float(v) * translation_scale for v in extr["translation"]),
     )
+    with np.errstate(over="ignore"):
+        finite = np.all(np.isfinite(cam.intrinsic_vector())) and np.all(np.isfinite(cam.translation))
+    if not finite:
+        raise ValueError(f"camera file {path}: {where}: the normalised camera vector or the scaled translation "
+                         f"overflows (values near the float limit)")
+    return cam
