@@ -69,7 +69,7 @@ def test_refiner_flops_match_a_hand_count() -> None:
     args = (torch.randn(n, J, 3), torch.randn(n, J, 3), torch.randn(n, J, 2), torch.randint(0, 1000, (n,)))
     with torch.inference_mode():
         assert count_flops(lambda: model(*args)) == n * per_row
-    assert 33e6 < per_row < 35e6  # SPEC 10: ~35 MFLOP per refiner pass
+    assert 33e6 < per_row < 35e6  # docs/method.md#cost: ~35 MFLOP per refiner pass
 
 
 def test_median_rate_is_bounded_by_the_work_time() -> None:
@@ -127,7 +127,7 @@ def test_quick_run_identities(quick_result: dict) -> None:
     for s in r["sampling"] + r["scaling"]:
         assert s["fraction_of_fp32_matmul"] == pytest.approx(s["gflops"] / fp32)
         assert s["gflops"] == pytest.approx(s["poses_per_s"] * s["mflop_per_pose"] / 1e3)
-    # SPEC 6 cost: per pose, 2 predictor passes + 2 H K refiner passes (flip TTA in every step), less the
+    # docs/method.md#cost: per pose, 2 predictor passes + 2 H K refiner passes (flip TTA in every step), less the
     # conditioning shared by the H hypotheses of a pass. By hand (conf/refiner/sgct_prm.yaml: 5 layers,
     # C = 96, 17 joints): per row, the modulation GEMMs 5 * 17 * 96 * 6C * 2, the time MLP (C*2C + 2C*C) * 2,
     # the 2D ChebConv (2 -> C, 3 terms) 17 * 2 * C * 2 * 3 + its joint mixing 2 * 17 * 17 * 2 * 2.
@@ -166,7 +166,7 @@ def test_comparisons_on_hand_made_numbers() -> None:
         "bf16": None,
     }
     add_comparisons(result)
-    # SPEC 10: H=10,K=10 4.8 poses/s, training 250 samples/s, one refiner pass 1,100 poses/s.
+    # The public code: H=10,K=10 4.8 poses/s, training 250 samples/s, one refiner pass 1,100 poses/s.
     assert result["ratios_vs_public_code"] == pytest.approx({"sampling_H10_K10": 2.0, "training": 3.2,
                                                              "refiner_pass": 2.0})
     assert result["sampling"][0]["fraction_of_fp32_matmul"] == pytest.approx(0.5)
