@@ -9,7 +9,6 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
-import pytest
 from hypothesis import example, given
 from hypothesis import strategies as st
 
@@ -100,9 +99,6 @@ LAYOUT_OF_SIZE_2 = _npz_bytes({**NPZ, "layout": np.array(["coco17", "h36m17"])})
 RAGGED_CENTER = json.dumps({**KEYPOINT_DICT, "intrinsics": {"focal_length": 1000, "center": [[1, 2], [3]]}}).encode()
 
 
-# The reader fixes wait for the phase-2 split of inference/keypoints.py (issue 11); strict: once they land this
-# marker must go (the test then passes and XPASS fails the run).
-@pytest.mark.xfail(strict=True, reason="issue 12 keypoint reader fixes land after the inference/keypoints.py split")
 @given(keypoint_files())
 @example((".npz", TRUNCATED_NPZ, "auto", None, None))  # was zipfile.BadZipFile
 @example((".json", DICT_INTRINSICS, "auto", None, None))  # was TypeError: float() argument ... not 'dict'

@@ -57,12 +57,20 @@ def load_keypoints(
     h = _resolve_size(path, "height", height, raw.sizes)
     xy, conf = _checked_points(path, raw, resolved)
     if resolved == "coco17":
-        xy, conf = coco17_to_h36m17(xy, conf)
+        with np.errstate(over="ignore", invalid="ignore"):
+            xy, conf = coco17_to_h36m17(xy, conf)
+        if not np.all(np.isfinite(xy)):  # derived joints of coordinates near the float limit overflow
+            f, j = np.argwhere(~np.isfinite(xy).all(axis=-1))[0]
+            raise ValueError(f"keypoint file {path}: frame {raw.frame_ids[f]!r}: joint {j} ({JOINT_NAMES[j]}) "
+                             f"derived from COCO-17 is not finite; expected pixel coordinates, found values near "
+                             f"the float limit")
     return Keypoints2D(xy=xy, conf=conf, width=w, height=h, intrinsics=raw.intrinsics,
                        frame_ids=raw.frame_ids, source_layout=resolved)
 
 
 def _layout_entry(path: Path, value: Any) -> str:
+    if isinstance(value, np.ndarray) and value.size != 1:
+        raise ValueError(f"keypoint file {path}: 'layout' must be one name, found an array of shape {value.shape}")
     name = str(value.item() if isinstance(value, np.ndarray) else value)
     if name not in LAYOUT_ALIASES:
         raise ValueError(f"keypoint file {path}: unknown 'layout' entry '{name}'; expected one of {LAYOUTS}")
@@ -148,8 +156,12 @@ def _points_array(path: Path, value: Any, what: str) -> np.ndarray:
 
 
 def _intrinsics(path: Path, focal: Any, center: Any) -> Intrinsics:
-    f = np.asarray(focal, dtype=np.float64).reshape(-1)
-    c = np.asarray(center, dtype=np.float64).reshape(-1)
+    try:
+        f = np.asarray(focal, dtype=np.float64).reshape(-1)
+        c = np.asarray(center, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError, OverflowError) as err:
+        raise ValueError(f"keypoint file {path}: intrinsics need 'focal_length' (one or two positive numbers) "
+                         f"and 'center' (two numbers), found {focal!r:.60} and {center!r:.60}") from err
     if f.size == 1:
         f = np.repeat(f, 2)
     if f.size != 2 or c.size != 2 or not (np.all(np.isfinite(f)) and np.all(f > 0) and np.all(np.isfinite(c))):
@@ -166,7 +178,7 @@ def _load_numpy(path: Path) -> np.ndarray | dict[str, np.ndarray]:
             return loaded
         with loaded:
             return {k: loaded[k] for k in loaded.files}
-    except (ValueError, OSError) as err:
+    except Exception as err:  # noqa: BLE001 - a damaged archive or header raises zip, zlib, EOF, token errors
         raise ValueError(f"keypoint file {path} holds pickled Python objects or is not a NumPy file ({err}); "
                          f"drpose reads plain arrays: keypoints (N, 17, 2|3) and optional {list(_NPZ_KEYS[1:])}"
                          ) from err
@@ -204,8 +216,8 @@ def _frame_ids(path: Path, ids: Any, n: int) -> list[Any]:
 
 def _read_json(path: Path) -> _RawKeypoints:
     try:
-        data = json.loads(path.read_text())
-    except json.JSONDecodeError as err:
+        data = json.loads(path.read_bytes())
+    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as err:
         raise ValueError(f"keypoint file {path} is not valid JSON: {err}") from err
     if isinstance(data, list):
         return _from_records(path, data, images=None)
