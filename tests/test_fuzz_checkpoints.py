@@ -80,6 +80,8 @@ def apply(seed: dict, steps) -> dict:
             state = ckpt["state_dict"]
             name = sorted(state)[key % len(state)]
             value = state[name]
+            if not isinstance(value, torch.Tensor) and op in ("reshape", "nan", "inf", "int"):
+                continue  # an entry already replaced by a non-tensor
             if op == "drop":
                 del state[name]
             elif op == "add":
