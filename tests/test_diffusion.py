@@ -416,7 +416,8 @@ def test_sampler_configs_are_refine_keywords():
     single = OmegaConf.merge(default, OmegaConf.load(REPO / "conf" / "sampler" / "single.yaml"))
     single.pop("defaults")
     for cfg in (default, single):
-        unknown = [k for k in cfg if k not in params or params[k].kind is not inspect.Parameter.KEYWORD_ONLY]
+        # `stop` picks the reported step (drpose.stopping) and is taken out before refine is called.
+        unknown = [k for k in cfg if k != "stop" and (k not in params or params[k].kind is not inspect.Parameter.KEYWORD_ONLY)]
         assert unknown == []
     assert (single.H, single.K) == (1, 1)
 
