@@ -47,6 +47,7 @@ stages:
 
 # After stage 2: fit the spread's calibration on <= limit validation poses for each K (docs/uncertainty.md).
 calibration:
+  H: ${sampler.H}
   K: ["${sampler.K}"]
   limit: 2000
 

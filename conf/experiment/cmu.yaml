@@ -22,3 +22,9 @@ stages:
     max_epochs: 14
 eval:
   figures: 6
+# The spread's calibration for the multi-hypothesis evals (H=10, K=1 and K=10), fitted on validation
+# after stage 2 (docs/uncertainty.md); the model selection itself stays at H=1, K=1.
+calibration:
+  H: 10
+  K: [1, 10]
+  limit: 500

@@ -181,6 +181,7 @@ def calibrate_after_training(ckpt_path: Path, cfg: DictConfig, run_dir: Path) ->
     ccfg = cfg.get("calibration") or {}
     ks = [int(k) for k in (ccfg.get("K") or [])]
     sampler = OmegaConf.to_container(cfg.sampler, resolve=True)
+    sampler["H"] = int(ccfg.get("H") or sampler["H"])  # calibration.H: the H the calibration is fitted for
     if not ks or int(sampler["H"]) < 2:
         log.info("no calibration fitted (calibration.K=%s, sampler.H=%s)", ks, sampler["H"])
         return
