@@ -75,7 +75,7 @@ def apply(seed: dict, steps) -> dict:
             elif op == "junk":
                 ckpt[key] = junk
             else:
-                ckpt["kind"] = {"drpose": "predictor"}.get(ckpt.get("kind"), "drpose")
+                ckpt["kind"] = "predictor" if ckpt.get("kind") == "drpose" else "drpose"
         elif kind == "tensor" and isinstance(ckpt.get("state_dict"), dict) and ckpt["state_dict"]:
             state = ckpt["state_dict"]
             name = sorted(state)[key % len(state)]
