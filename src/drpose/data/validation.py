@@ -93,7 +93,11 @@ def check_pose_array(
 
     ``frames`` gives the file's frame number of each row when ``value`` is a selection of frames.
     """
-    arr = np.asarray(value)
+    try:
+        arr = np.asarray(value)
+    except (ValueError, TypeError) as err:  # ragged nested sequences
+        raise PoseDataError(f"{where}: expected a numeric array of shape (frames, joints, {coords}), "
+                            f"found a ragged sequence ({err})") from None
     if arr.dtype == object or not np.issubdtype(arr.dtype, np.number):
         raise PoseDataError(f"{where}: expected a numeric array, found dtype {arr.dtype}")
     allowed = " or ".join(str(j) for j in joints)

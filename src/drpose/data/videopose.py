@@ -85,10 +85,10 @@ def _check_symmetry(path: Path, metadata: Any) -> None:
         return
     found = metadata["keypoints_symmetry"]
     try:
-        found = [sorted(int(j) for j in side) for side in found]
+        sides = [sorted(int(j) for j in side) for side in found]
     except (TypeError, ValueError, OverflowError):
-        pass  # not lists of joint indices: reported as found
-    if not (isinstance(found, list) and found == [sorted(LEFT), sorted(RIGHT)]):  # found may be an array
+        sides = None  # not lists of joint indices: reported as found
+    if sides != [sorted(LEFT), sorted(RIGHT)]:
         raise PoseDataError(
             f"{path}: metadata keypoints_symmetry is {found!r:.120}, expected the Human3.6M-17 layout "
             f"{[list(LEFT), list(RIGHT)]} (layout_name: {metadata.get('layout_name')!r})"
