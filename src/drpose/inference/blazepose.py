@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from drpose.inference import COCO17_NAMES, coco17_to_h36m17  # the package keeps its public names
+from drpose.inference.layouts import keypoint_arrays
 
 BLAZEPOSE33_NAMES = (
     "nose", "left_eye_inner", "left_eye", "left_eye_outer", "right_eye_inner", "right_eye", "right_eye_outer",
@@ -25,12 +26,7 @@ BLAZEPOSE_OF_COCO17 = tuple(BLAZEPOSE33_NAMES.index(name) for name in COCO17_NAM
 
 def blazepose33_to_coco17(kp: np.ndarray, conf: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """BlazePose-33 (N, 33, 2) and scores (N, 33) to COCO-17 (N, 17, 2) and (N, 17): a selection."""
-    kp = np.asarray(kp, dtype=np.float64)
-    if kp.ndim != 3 or kp.shape[1:] != (NUM_BLAZEPOSE, 2):
-        raise ValueError(f"blazepose33_to_coco17: kp must have shape (N, 33, 2), found {kp.shape}")
-    conf = np.ones(kp.shape[:2]) if conf is None else np.asarray(conf, dtype=np.float64)
-    if conf.shape != kp.shape[:2]:
-        raise ValueError(f"blazepose33_to_coco17: conf must have shape {kp.shape[:2]}, found {conf.shape}")
+    kp, conf = keypoint_arrays(kp, conf, NUM_BLAZEPOSE, "blazepose33_to_coco17")
     idx = list(BLAZEPOSE_OF_COCO17)
     return kp[:, idx], conf[:, idx]
 

@@ -55,18 +55,24 @@ def _coco_matrix() -> tuple[np.ndarray, np.ndarray]:
 _COCO_WEIGHTS, _COCO_SOURCES = _coco_matrix()
 
 
+def keypoint_arrays(kp: np.ndarray, conf: np.ndarray | None, joints: int, where: str) -> tuple[np.ndarray, np.ndarray]:
+    """Keypoints (N, joints, 2) and confidences (N, joints) as float64 (confidence 1 when not given)."""
+    kp = np.asarray(kp, dtype=np.float64)
+    if kp.ndim != 3 or kp.shape[1:] != (joints, 2):
+        raise ValueError(f"{where}: kp must have shape (N, {joints}, 2), found {kp.shape}")
+    conf = np.ones(kp.shape[:2]) if conf is None else np.asarray(conf, dtype=np.float64)
+    if conf.shape != kp.shape[:2]:
+        raise ValueError(f"{where}: conf must have shape {kp.shape[:2]}, found {conf.shape}")
+    return kp, conf
+
+
 def coco17_to_h36m17(kp: np.ndarray, conf: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """COCO-17 keypoints (N, 17, 2) and confidences (N, 17) to the Human3.6M-17 layout.
 
     Derived joints (Hip, Spine, Thorax, Head) take the minimum confidence of their sources.
     See docs/keypoints.md for the derivation and its known biases (COCO hips sit wider than H36M's).
     """
-    kp = np.asarray(kp, dtype=np.float64)
-    if kp.ndim != 3 or kp.shape[1:] != (NUM_JOINTS, 2):
-        raise ValueError(f"coco17_to_h36m17: kp must have shape (N, 17, 2), found {kp.shape}")
-    conf = np.ones(kp.shape[:2]) if conf is None else np.asarray(conf, dtype=np.float64)
-    if conf.shape != kp.shape[:2]:
-        raise ValueError(f"coco17_to_h36m17: conf must have shape {kp.shape[:2]}, found {conf.shape}")
+    kp, conf = keypoint_arrays(kp, conf, NUM_JOINTS, "coco17_to_h36m17")
     nan = np.isnan(kp).any(axis=-1)  # (N, 17 COCO)
     xy = np.einsum("hc,ncd->nhd", _COCO_WEIGHTS, np.where(nan[..., None], 0.0, kp))  # (N, 17 H36M, 2)
     xy[(nan[:, None, :] & _COCO_SOURCES[None]).any(axis=-1)] = np.nan  # NaN only where a source is NaN
