@@ -7,7 +7,8 @@ from __future__ import annotations
 import pytest
 import torch
 
-from drpose.diffusion.refine import bf16_copy, refine
+from drpose.diffusion.prepared import prepared_refiner
+from drpose.diffusion.refine import refine
 from drpose.diffusion.schedule import GaussianDiffusion
 from drpose.models.sgct import SGCTRefiner
 
@@ -28,7 +29,7 @@ def inputs(b: int, seed: int):
 
 
 def test_bf16_copy_leaves_the_model_alone(sgct):
-    copy16 = bf16_copy(sgct)
+    copy16 = prepared_refiner(sgct, "bf16", compile=False)
     assert {p.dtype for p in copy16.parameters()} == {torch.bfloat16}
     assert {b.dtype for b in copy16.buffers() if b.is_floating_point()} == {torch.bfloat16}
     assert {p.dtype for p in sgct.parameters()} == {torch.float32}
@@ -45,7 +46,7 @@ def test_bf16_refiner_pass_within_bf16_rounding_of_fp32(sgct):
     t = torch.tensor([5, 100, 400, 700, 900, 999])
     with torch.inference_mode():
         ref = sgct(y_t, y_bar, x, t)
-        out = bf16_copy(sgct)(y_t, y_bar, x, t)
+        out = prepared_refiner(sgct, "bf16", compile=False)(y_t, y_bar, x, t)
     assert out.dtype == torch.float32
     err = (out - ref).abs().max().item()
     assert 0.0 < err < 0.02 * ref.abs().max().item() + 1e-3

@@ -12,7 +12,6 @@ H=10 and H=200).
 
 from __future__ import annotations
 
-import copy
 import warnings
 from collections.abc import Callable
 
@@ -20,6 +19,7 @@ import torch
 from torch import nn
 
 from drpose.diffusion.noise import row_noise
+from drpose.diffusion.prepared import prepared_refiner
 from drpose.diffusion.samplers import SAMPLERS, Sampler
 from drpose.diffusion.schedule import GaussianDiffusion
 from drpose.geometry.skeleton import NUM_JOINTS, flip_pose
@@ -52,11 +52,6 @@ class _FlipTTADenoiser:
         if self.flip:
             out = 0.5 * (out[:n] + flip_pose(out[n:]))  # un-flip the mirrored pass and average
         return out
-
-
-def bf16_copy(refiner: nn.Module) -> nn.Module:
-    """A copy of ``refiner`` with bf16 parameters and buffers (the original is untouched)."""
-    return copy.deepcopy(refiner).to(torch.bfloat16)
 
 
 def _check_inputs(
@@ -111,6 +106,7 @@ def refine(
     precision: str = "fp32",
     method: str = "ddim",
     y_bar_flipped: torch.Tensor | None = None,
+    compile: bool = False,
 ) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:
     """H hypotheses per sample: x (B, 17, 2), y_bar (B, 17, 3) -> (B, H, 17, 3) [, steps (B, K, H, 17, 3)].
 
@@ -118,7 +114,8 @@ def refine(
     default 0..B-1). ``chunk_rows`` bounds the rows of one refiner call (both flip passes included).
     ``y_bar_flipped``: the predictor's output for the flipped 2D, used by the mirrored pass;
     default ``flip_pose(y_bar)``. ``precision="bf16"``: a bf16 copy of refiners with ``casts_inputs`` (bf16 end
-    to end), others under autocast; the sampler state stays fp32.
+    to end), others under autocast; the sampler state stays fp32. ``compile``: refiners with ``compiles_slices``
+    run with an inductor-compiled row slice (drpose.diffusion.prepared; same result up to fp32 rounding).
     """
     sample_ids = _check_inputs(x, y_bar, sample_ids, y_bar_flipped)
     if not isinstance(H, int) or H < 1:
@@ -131,8 +128,9 @@ def refine(
     sample_fn = _get_sampler(method)
     grid = diffusion.ddim_grid(K)
     _warn_if_training(refiner)
-    if precision == "bf16" and getattr(refiner, "casts_inputs", False):
-        refiner = bf16_copy(refiner)  # weights cast once per call, activations bf16 end to end
+    if not isinstance(compile, bool):
+        raise ValueError(f"refine: compile must be true or false, got {compile!r}")
+    refiner = prepared_refiner(refiner, precision, compile)  # bf16 / compiled copies, made once per weights
 
     with torch.inference_mode():
         device = x.device

@@ -109,7 +109,7 @@ ACCELERATOR_CHUNK = 32768
 
 def run_in_chunks(
     module: nn.Module, fn: Callable[..., Tensor], chunk: int, *rows: Tensor,
-    grouped: tuple[Tensor, ...] = (), group: int = 1,
+    grouped: tuple[Tensor, ...] = (), group: int = 1, pad: bool = False,
 ) -> Tensor:
     """``fn(*rows, *grouped)``, in slices of rows when ``module`` is in eval mode without gradients.
 
@@ -117,16 +117,23 @@ def run_in_chunks(
     ``group`` consecutive rows; slices keep whole groups. On CPU, slices of ``chunk`` rows stay in cache
     (faster than one big batch); elsewhere slices are at least ``ACCELERATOR_CHUNK`` rows. Either way the
     activations of one slice bound the memory, whatever the batch (figures: docs/benchmarks.md).
+    ``pad``: every slice has exactly the slice size (a short one is padded by repeating its last group, and
+    the padding's output dropped), so that a shape-specialised compiled ``fn`` sees one shape only.
     """
     n = rows[0].shape[0]
     step = chunk if rows[0].device.type == "cpu" else max(chunk, ACCELERATOR_CHUNK)
     step = max(1, step // group) * group
-    if module.training or torch.is_grad_enabled() or n <= step:
+    if module.training or torch.is_grad_enabled() or (n <= step and not pad):
         return fn(*rows, *grouped)
-    return torch.cat([
-        fn(*(r[i:i + step] for r in rows), *(g[i // group:(i + step) // group] for g in grouped))
-        for i in range(0, n, step)
-    ])
+    outs = []
+    for i in range(0, n, step):
+        part = [r[i:i + step] for r in rows] + [g[i // group:(i + step) // group] for g in grouped]
+        short = step - len(part[0])
+        if pad and short:
+            part = [torch.cat([p, p[-1:].expand(short // (group if k >= len(rows) else 1), *p.shape[1:])])
+                    for k, p in enumerate(part)]
+        outs.append(fn(*part)[:step - short])
+    return torch.cat(outs)
 
 
 def check_chunk(chunk: int, where: str) -> int:

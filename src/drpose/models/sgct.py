@@ -125,6 +125,7 @@ class SGCTRefiner(nn.Module):
 
     accepts_group = True  # drpose.diffusion.refine passes group=H
     casts_inputs = True  # inputs follow the weights' dtype: refine's bf16 runs a bf16 copy of the model
+    compiles_slices = True  # sampler.compile: refine runs a copy whose row slice is torch.compile'd
 
     def __init__(
         self,
@@ -153,6 +154,7 @@ class SGCTRefiner(nn.Module):
         self.attn_blocks = nn.ModuleList(ConditionedAttentionBlock(dim, num_heads, dropout) for _ in range(num_layers))
         self.cheb_blocks = nn.ModuleList(ResidualChebBlock(dim, dropout, cheb_order) for _ in range(num_layers))
         self.output_conv = ChebConv(dim, 3, cheb_order)
+        self.compiled_slice = None  # set by compile_slices (drpose.diffusion.prepared), on copies only
         self.prm = None
         if prm:
             gated = 2 if prm_gate == "xy" else 3
@@ -188,7 +190,13 @@ class SGCTRefiner(nn.Module):
         timesteps ``t``: (B, 17, 2) and (B,), or with ``group`` G, (B/G, 17, 2) and (B/G,) shared by each G
         consecutive rows. The root joint is not zeroed (the caller handles root-relativity)."""
         _check_inputs(y_t, y_bar, x, t, group)
-        return run_in_chunks(self, self._refine, self.inference_chunk, y_t, y_bar, grouped=(x, t), group=group)
+        compiled = self.compiled_slice is not None and not self.training and not torch.is_grad_enabled()
+        return run_in_chunks(self, self.compiled_slice if compiled else self._refine, self.inference_chunk,
+                             y_t, y_bar, grouped=(x, t), group=group, pad=compiled)
+
+    def compile_slices(self) -> None:
+        """Use an inductor-compiled ``_refine`` for eval-mode slices (one shape: the last slice is padded)."""
+        self.compiled_slice = torch.compile(self._refine, dynamic=False)
 
     def _refine(self, y_t: Tensor, y_bar: Tensor, x: Tensor, t: Tensor) -> Tensor:
         y_mid = self.intermediate(y_t, y_bar, x, t)
