@@ -195,8 +195,11 @@ class SGCTRefiner(nn.Module):
                              y_t, y_bar, grouped=(x, t), group=group, pad=compiled)
 
     def compile_slices(self) -> None:
-        """Use an inductor-compiled ``_refine`` for eval-mode slices (one shape: the last slice is padded)."""
-        self.compiled_slice = torch.compile(self._refine, dynamic=False)
+        """Use an inductor-compiled ``_refine`` for eval-mode slices (one shape: the last slice is padded).
+
+        Freezing folds the weights into the graph as constants (prepacked GEMM weights), so only a copy whose
+        weights never change may be compiled: drpose.diffusion.prepared makes such copies."""
+        self.compiled_slice = torch.compile(self._refine, dynamic=False, options={"freezing": True})
 
     def _refine(self, y_t: Tensor, y_bar: Tensor, x: Tensor, t: Tensor) -> Tensor:
         y_mid = self.intermediate(y_t, y_bar, x, t)
