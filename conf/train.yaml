@@ -22,7 +22,11 @@ ckpt_path: null
 # Extra Lightning callbacks for both stages: {name: {_target_: ..., args}}.
 callbacks: {}
 
+# The optimiser factory of both stages (params -> optimiser; instantiated with _partial_, as the
+# lightning-hydra-template does). Checkpoints store this config and may only name drpose classes (drpose.trust).
 optim:
+  _target_: drpose.lit.common.PublishedAdam
+  _partial_: true
   lr: 5.0e-4
   amsgrad: true
   # After each epoch e (1-based): lr *= decay_every_5 if e % 5 == 0 else decay (docs/method.md#training).

@@ -109,6 +109,7 @@ def _old_style(cfg: dict) -> dict:
     sampler = dict(cfg["sampler"])
     sampler["sampler"] = sampler.pop("method")
     old["sampler"] = sampler
+    old["optim"] = {k: v for k, v in cfg["optim"].items() if not k.startswith("_")}  # no _target_ / _partial_
     return old
 
 
@@ -117,12 +118,13 @@ def test_upgrade_stored_cfg_renames_old_keys():
 
     old = {"predictor": {"name": "dcgct", "ckpt": None, "loss": "weighted_mpjpe", "dim": 160},
            "stages": {"predictor": {"max_epochs": 5, "loss": "weighted_mpjpe"}, "refiner": {"max_epochs": 10}},
-           "sampler": {"sampler": "ddim", "H": 10}}
+           "sampler": {"sampler": "ddim", "H": 10}, "optim": {"lr": 1e-3, "amsgrad": True}}
     new = upgrade_stored_cfg(old)
     assert new["predictor"] == {"name": "dcgct", "dim": 160}
     assert new["stages"]["predictor"] == {"max_epochs": 5, "loss": "weighted_mpjpe", "ckpt": None}
     assert new["stages"]["refiner"] == {"max_epochs": 10}
     assert new["sampler"] == {"method": "ddim", "H": 10}
+    assert new["optim"] == {"_target_": "drpose.lit.common.PublishedAdam", "_partial_": True, "lr": 1e-3, "amsgrad": True}
     assert old["predictor"]["ckpt"] is None and old["sampler"]["sampler"] == "ddim"  # the input is not changed
     assert upgrade_stored_cfg(new) == new  # today's keys pass through unchanged
 
@@ -131,12 +133,13 @@ def test_checkpoint_with_old_keys_loads(tmp_path):
     import torch
 
     from drpose.checkpoint import save_checkpoint
-    from drpose.lit.drpose_module import DRPoseModule, sampler_kwargs
+    from drpose.lit.build import drpose_module
+    from drpose.lit.drpose_module import sampler_kwargs
     from drpose.runner import load_drpose, to_dict
 
     cfg = to_dict(compose("train", tmp_path, ["predictor=mlp", "refiner=sgct", "refiner.num_layers=1"]))
     del cfg["stages"]["predictor"]["loss_by_predictor"]
-    module = DRPoseModule(cfg)
+    module = drpose_module(cfg)
     path = tmp_path / "old_refiner.ckpt"
     save_checkpoint({"kind": "drpose", "cfg": _old_style(cfg), "state_dict": module.state_dict()}, path)
     loaded, stored = load_drpose(path)
@@ -144,6 +147,7 @@ def test_checkpoint_with_old_keys_loads(tmp_path):
     assert stored["stages"]["predictor"]["ckpt"] is None and stored["sampler"]["method"] == "ddim"
     assert loaded.predictor.inference_chunk == 4096  # an old stored argument still reaches the model
     assert sampler_kwargs(loaded.test_sampler)["method"] == "ddim"
+    assert stored["optim"]["_target_"] == "drpose.lit.common.PublishedAdam"  # old optim: the published Adam
     for key, value in module.state_dict().items():
         assert torch.equal(loaded.state_dict()[key], value), key
 

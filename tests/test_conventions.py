@@ -65,17 +65,20 @@ def expected_y_bar(x: torch.Tensor, condition: str) -> tuple[torch.Tensor, torch
     return mean, hand_flip(mean)
 
 
-def make_module(tmp_path, condition: str, pose: torch.Tensor, **sampler):
+def make_module(tmp_path, condition: str, pose: torch.Tensor, loss=None, **sampler):
+    """A DRPoseModule of the toy parts, with the composed config's schedule and sampler settings."""
+    from drpose.diffusion.schedule import create_diffusion
+    from drpose.lit.common import LOSSES
     from drpose.lit.drpose_module import DRPoseModule
     from drpose.runner import to_dict
 
-    cfg = to_dict(compose("train", tmp_path, [*TINY, "refiner=sgct", "refiner.num_layers=1",
-                                               f"refiner.condition={condition}"]))
-    module = DRPoseModule(cfg)
-    module.predictor = ToyPredictor()
-    module.refiner = RecordingRefiner(pose).eval()
-    module.test_sampler = {**module.test_sampler, "H": 1, "K": 1, "flip": True, **sampler}
-    return module
+    cfg = to_dict(compose("train", tmp_path, [*TINY, "refiner=sgct", "refiner.num_layers=1"]))
+    return DRPoseModule(
+        predictor=ToyPredictor(), refiner=RecordingRefiner(pose).eval(), diffusion=create_diffusion(**cfg["diffusion"]),
+        loss=loss or LOSSES["weighted_mpjpe"], optimizer=None,
+        sampler={**cfg["sampler"], "H": 1, "K": 1, "flip": True, **sampler}, condition=condition,
+        val_sampler={"H": 1, "K": 1},
+    )
 
 
 def arrays(n: int, seed: int = 0):
@@ -95,15 +98,14 @@ def arrays(n: int, seed: int = 0):
 @pytest.mark.parametrize("condition", ["flip_mean", "paper"])
 def test_training_conditions_on_the_documented_y_bar_and_targets_the_ground_truth(tmp_path, condition):
     from drpose.data.dataset import PoseDataset
-    from drpose.lit.drpose_module import cache_predictions
 
-    module = make_module(tmp_path, condition, torch.zeros(1, 17, 3))
-    module.refiner.train()
     targets = []
-    module.loss_fn = lambda pred, target: (targets.append(target.clone()), (pred - target).abs().mean())[1]
+    loss = lambda pred, target: (targets.append(target.clone()), (pred - target).abs().mean())[1]  # noqa: E731
+    module = make_module(tmp_path, condition, torch.zeros(1, 17, 3), loss=loss)
+    module.refiner.train()
     a = arrays(3)
     ds = PoseDataset(a, flip=True)
-    cache_predictions(module.predictor, ds, condition)
+    ds.cache_predictions(module.cached_poses)  # what on_fit_start has the DataModule do
     batch = ds.__getitems__(list(range(6)))
     torch.manual_seed(7)
     module.training_step(batch, 0)
@@ -135,19 +137,17 @@ def test_training_conditions_on_the_documented_y_bar_and_targets_the_ground_trut
 @pytest.mark.parametrize("condition", ["flip_mean", "paper"])
 def test_validation_and_test_passes_get_the_documented_y_bar(tmp_path, condition):
     from drpose.data.dataset import PoseDataset
-    from drpose.lit.drpose_module import cache_predictions
 
     module = make_module(tmp_path, condition, torch.zeros(1, 17, 3))
     a = arrays(4, seed=1)
     x = torch.as_tensor(a.pose_2d)
     normal, mirrored = expected_y_bar(x, condition)
     ds = PoseDataset(a, flip=False)
-    cache_predictions(module.predictor, ds, condition)
+    ds.cache_predictions(module.cached_poses)
     batch = ds.__getitems__(list(range(4)))
     flip_tta = 0.5 * (toy(x) + hand_flip(toy(hand_flip(x))))
     torch.testing.assert_close(batch["initial"], flip_tta)  # the reported initial pose is the flip TTA mean
 
-    module.cfg["stages"]["refiner"].update(val_H=1, val_K=1)
     module.validation_step(batch, 0)
     initial, _, _ = module.predict_batch(batch)
     torch.testing.assert_close(initial, flip_tta)

@@ -14,6 +14,7 @@ pytest.importorskip("onnxscript", reason="onnxscript not installed (torch.onnx.e
 from drpose.checkpoint import save_checkpoint  # noqa: E402
 from drpose.export.cli import export  # noqa: E402
 from drpose.export.onnx_runner import META_FILE, OnnxSampler  # noqa: E402
+from drpose.lit.build import drpose_module  # noqa: E402
 from drpose.lit.drpose_module import DRPoseModule  # noqa: E402
 
 from conftest import compose  # noqa: E402
@@ -35,7 +36,7 @@ def exported(tmp_path_factory):
     """A random-weight module saved as a drpose checkpoint, exported through the CLI's ``export``."""
     tmp = tmp_path_factory.mktemp("export")
     torch.manual_seed(0)
-    module = DRPoseModule(copy.deepcopy(CFG)).eval()
+    module = drpose_module(copy.deepcopy(CFG)).eval()
     # Non-trivial PRM gates and adjacency: perturb every parameter a little.
     with torch.no_grad():
         for p in module.parameters():

@@ -26,13 +26,12 @@ SMALL = [*TINY, "predictor=mlp", "predictor.hidden=16", "predictor.stages=1", "r
 @pytest.fixture(scope="module")
 def seeds(tmp_path_factory) -> dict[str, dict]:
     """An exported refiner checkpoint, an exported predictor checkpoint and a Lightning predictor checkpoint."""
-    from drpose.lit.drpose_module import DRPoseModule
-    from drpose.lit.predictor_module import PredictorModule
+    from drpose.lit.build import drpose_module, predictor_module
 
     cfg = to_dict(compose("train", tmp_path_factory.mktemp("ckpt"), SMALL))
     torch.manual_seed(0)
-    full = DRPoseModule(cfg).state_dict()
-    pred = PredictorModule(cfg).state_dict()
+    full = drpose_module(cfg).state_dict()
+    pred = predictor_module(cfg).state_dict()
     return {
         "refiner": {"kind": "drpose", "cfg": cfg, "state_dict": full, "epoch": 0},
         "predictor": {"kind": "predictor", "cfg": cfg, "state_dict": pred, "epoch": 0},

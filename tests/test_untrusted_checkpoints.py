@@ -22,10 +22,10 @@ SMALL = [*TINY, "predictor=mlp", "predictor.hidden=16", "predictor.stages=1", "r
 
 @pytest.fixture(scope="module")
 def ckpt(tmp_path_factory) -> dict:
-    from drpose.lit.drpose_module import DRPoseModule
+    from drpose.lit.build import drpose_module
 
     cfg = to_dict(compose("train", tmp_path_factory.mktemp("trust"), SMALL))
-    return {"kind": "drpose", "cfg": cfg, "state_dict": DRPoseModule(cfg).state_dict(), "epoch": 0}
+    return {"kind": "drpose", "cfg": cfg, "state_dict": drpose_module(cfg).state_dict(), "epoch": 0}
 
 
 def _crafted(ckpt: dict, section: str, target: str, **args) -> dict:

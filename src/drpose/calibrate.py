@@ -20,8 +20,10 @@ from omegaconf import DictConfig, OmegaConf
 
 from drpose.checkpoint import load_checkpoint, save_checkpoint
 from drpose.io import atomic_write_npz
+from drpose.loading import load_drpose
 from drpose.metrics.calibration import choose_calibration
 from drpose.metrics.uncertainty import hypothesis_sigma, summarize
+from drpose.trainers import evaluation_pass
 
 log = logging.getLogger("drpose")
 CALIBRATE_MODES = ("stored", "fit", "none")
@@ -80,14 +82,15 @@ def store_calibration(src: str | Path, dst: str | Path, entries: dict[str, dict[
     return Path(dst)
 
 
-def has_uncertainty(module: Any) -> bool:
-    metric = getattr(module.evaluator, "uncertainty", None)
+def has_uncertainty(evaluator: Any) -> bool:
+    metric = getattr(evaluator, "uncertainty", None)
     return metric is not None and metric.update_called
 
 
-def uncertainty_results(module: Any, cfg: DictConfig, run_dir: Path, loggers: list[Any], checkpoint: str | None,
-                        is_zero: bool) -> dict[str, Any]:
-    """The ``uncertainty/*`` keys of this eval (none for H = 1), with the calibration of ``eval.calibrate``.
+def uncertainty_results(evaluator: Any, calibration: dict[str, Any] | None, cfg: DictConfig, run_dir: Path,
+                        loggers: list[Any], checkpoint: str | None, is_zero: bool) -> dict[str, Any]:
+    """The ``uncertainty/*`` keys of this eval (none for H = 1) from the test pass's ``evaluator``, with the
+    calibration of ``eval.calibrate`` (``calibration``: the checkpoint's).
 
     ``stored`` applies the checkpoint's calibration for this K (scale 1 and a warning if it has none);
     ``fit`` (with ``eval.split=val`` only) fits one on this split, reports it in-sample and writes
@@ -99,11 +102,11 @@ def uncertainty_results(module: Any, cfg: DictConfig, run_dir: Path, loggers: li
     mode = str(cfg.eval.get("calibrate", "stored"))
     if mode not in CALIBRATE_MODES:
         raise ValueError(f"eval.calibrate={mode}: expected one of {CALIBRATE_MODES}")
-    if not has_uncertainty(module):
+    if not has_uncertainty(evaluator):
         if mode == "fit":
             raise ValueError("eval.calibrate=fit needs the refined hypotheses: a refiner checkpoint and sampler.H >= 2")
         return {}
-    arrays = module.evaluator.uncertainty.compute()
+    arrays = evaluator.uncertainty.compute()
     sampler = OmegaConf.to_container(cfg.sampler, resolve=True)
     split = str(cfg.eval.get("split", "test"))
     out: dict[str, Any] = {}
@@ -118,7 +121,7 @@ def uncertainty_results(module: Any, cfg: DictConfig, run_dir: Path, loggers: li
             out["uncertainty/calibrated_checkpoint"] = str(dst)
             log.info("calibration %s (%s) stored in %s", entry_key(sampler), entry["kind"], dst)
     elif mode == "stored":
-        scale, note = stored_scale(getattr(module, "calibration", None), sampler)
+        scale, note = stored_scale(calibration, sampler)
         if scale is None:
             log.warning("uncertainty: %s, so uncertainty/ece equals uncertainty/ece_raw", note)
     else:
@@ -134,7 +137,7 @@ def uncertainty_results(module: Any, cfg: DictConfig, run_dir: Path, loggers: li
         atomic_write_npz(Path(run_dir) / "uncertainty.npz", {
             **{k: v.numpy() for k, v in arrays.items()},
             "scale": (torch.ones(arrays["sigma"].shape[1]) if scale is None else scale).numpy(),
-            "joints": [j for j in range(arrays["sigma"].shape[1] + 1) if j != module.evaluator.uncertainty.root],
+            "joints": [j for j in range(arrays["sigma"].shape[1] + 1) if j != evaluator.uncertainty.root],
         })
     return out
 
@@ -163,21 +166,12 @@ def validation_arrays(module: Any, dm: Any, cfg: DictConfig, run_dir: Path,
                       sampler: dict[str, Any]) -> tuple[dict[str, torch.Tensor], bool]:
     """Sigma and error arrays of the validation split under ``sampler`` (a test pass, nothing written),
     and whether this process is the global rank zero."""
-    from drpose.runner import build_trainer
-
-    dm.eval_split = "val"
-    module.test_sampler = dict(sampler)
-    module.per_step = False
-    module.cfg = {**module.cfg, "eval": {"figures": 0}}
-    trainer = build_trainer(cfg, run_dir, callbacks=[], max_epochs=1, loggers=[])
-    trainer.test(module, datamodule=dm, verbose=False)
-    return module.evaluator.uncertainty.compute(), trainer.is_global_zero
+    evaluation, trainer = evaluation_pass(module, dm, cfg, run_dir, "val", sampler)
+    return evaluation.evaluator.uncertainty.compute(), trainer.is_global_zero
 
 
 def calibrate_after_training(ckpt_path: Path, cfg: DictConfig, run_dir: Path) -> None:
     """Fit a calibration on the validation split for each K of ``calibration.K`` and store it in ``ckpt_path``."""
-    from drpose.runner import load_drpose
-
     ccfg = cfg.get("calibration") or {}
     ks = [int(k) for k in (ccfg.get("K") or [])]
     sampler = OmegaConf.to_container(cfg.sampler, resolve=True)

@@ -22,11 +22,12 @@ from drpose.callbacks.divergence import DIVERGED_EXIT, DivergenceGuard, Training
 from drpose.callbacks.training import EpochSeed, SaveOnInterrupt
 from drpose.calibrate import calibrate_after_training
 from drpose.checkpoint import load_checkpoint, save_checkpoint
-from drpose.lit.drpose_module import NO_REFINER, DRPoseModule
-from drpose.lit.predictor_module import PredictorModule
+from drpose.lit.build import NO_REFINER, drpose_module, predictor_module
+from drpose.loading import load_drpose
 from drpose.locations import conf_dir
-from drpose.runner import build_loggers, build_trainer, load_drpose, run_test, to_dict
+from drpose.runner import run_test, to_dict
 from drpose.selection import read_selection, stage_selection
+from drpose.trainers import build_loggers, build_trainer
 
 log = logging.getLogger("drpose")
 
@@ -129,7 +130,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         log.info("stage 1 already done: %s", pred_export)
     else:
         start, pred_source = time.monotonic(), pred_export
-        info = fit_stage("predictor", PredictorModule(cfgd), dm, cfg, run_dir, cfg.stages.predictor.max_epochs, resuming)
+        info = fit_stage("predictor", predictor_module(cfgd), dm, cfg, run_dir, cfg.stages.predictor.max_epochs, resuming)
         wall["predictor"] = round(time.monotonic() - start, 1)
         export(pred_export, "predictor", cfgd, info)
         pred_state = info["state_dict"]
@@ -137,7 +138,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     final = pred_export
 
     # Stage 2: the refiner on the frozen predictor.
-    module = DRPoseModule(cfgd)
+    module = drpose_module(cfgd)
     module.predictor.load_state_dict({k.removeprefix("predictor."): v for k, v in pred_state.items()})
     if cfg.refiner.name != NO_REFINER:
         start = time.monotonic()

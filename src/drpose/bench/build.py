@@ -15,6 +15,7 @@ from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
 import drpose.config  # noqa: F401  (registers the resolvers the configs use)
+from drpose.lit.build import drpose_module
 from drpose.lit.drpose_module import DRPoseModule
 from drpose.runner import load_drpose
 
@@ -43,7 +44,7 @@ def build_module(args: argparse.Namespace, cfg: DictConfig, device: torch.device
                              "checkpoint (refiner.ckpt or a refiner-stage Lightning checkpoint)")
         return module.to(device).eval()
     torch.manual_seed(args.seed)
-    return DRPoseModule({k: OmegaConf.to_container(cfg[k], resolve=True) for k in MODULE_KEYS}).to(device).eval()
+    return drpose_module({k: OmegaConf.to_container(cfg[k], resolve=True) for k in MODULE_KEYS}).to(device).eval()
 
 
 def build_data(cfg: DictConfig) -> L.LightningDataModule:

@@ -51,8 +51,6 @@ class PoseDataModule(L.LightningDataModule):
         self.test_stride = test_stride
         self.limit = limit
         self.seed = seed
-        # The split that test_dataloader() serves: "test", or "val" for eval.py eval.split=val.
-        self.eval_split = "test"
         self.datasets: dict[str, PoseDataset] = {}
 
     @abstractmethod
@@ -77,7 +75,7 @@ class PoseDataModule(L.LightningDataModule):
         return arrays
 
     def setup(self, stage: str | None = None) -> None:
-        wanted = {"fit": ("train", "val"), "validate": ("val",), "test": (self.eval_split,), "predict": ("test",)}
+        wanted = {"fit": ("train", "val"), "validate": ("val",), "test": ("test",), "predict": ("test",)}
         for split in wanted.get(stage, SPLITS) if stage else SPLITS:
             if split not in self.datasets and self.has_split(split):
                 flip = split == "train" and self.flip_train
@@ -105,8 +103,19 @@ class PoseDataModule(L.LightningDataModule):
         return self._loader("val", False, self.eval_batch_size)
 
     def test_dataloader(self) -> DataLoader:
-        return self._loader(self.eval_split, False, self.eval_batch_size)
+        return self.evaluation_loader("test")
 
-    def evaluation_dataset(self) -> PoseDataset:
-        """The dataset test_dataloader() serves (the ``eval_split``)."""
-        return self.dataset(self.eval_split)
+    def evaluation_loader(self, split: str = "test") -> DataLoader:
+        """The loader of an evaluated split: test, or val (``eval.py eval.split=val``, the calibration fit)."""
+        return self._loader(split, False, self.eval_batch_size)
+
+    def evaluation_dataset(self, split: str = "test") -> PoseDataset:
+        """The dataset :meth:`evaluation_loader` serves for ``split``."""
+        return self.dataset(split)
+
+    def cache_predictions(self, predict, splits: Sequence[str] = ("train", "val")) -> None:
+        """Per-row caches of the frozen predictor in each configured split of ``splits``:
+        ``predict(pose_2d (N, 17, 2))`` gives, for each name, (its value for every recorded row, its value for
+        that row's mirrored copy) (:meth:`drpose.data.dataset.PoseDataset.cache_predictions`)."""
+        for split in [s for s in splits if self.has_split(s)]:
+            self.dataset(split).cache_predictions(predict)

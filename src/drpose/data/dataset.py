@@ -12,11 +12,12 @@ dicts of tensors with these keys (shapes for a batch of B):
 - ``scene`` (B,) int64 index into ``PoseArrays.scene_names`` (3DHP; -1 elsewhere)
 - ``index`` (B,) int64 row of the un-flipped sample (seeds the per-sample sampling noise)
 - ``flipped`` (B,) bool
-- any cached per-row tensors set with :meth:`PoseDataset.set_cache` (e.g. ``initial`` (B, 17, 3))
+- any cached per-row tensors set with :meth:`PoseDataset.cache_predictions` (e.g. ``initial`` (B, 17, 3))
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -106,6 +107,13 @@ class PoseDataset(Dataset):
         if len(values) != len(self):
             raise ValueError(f"cache '{name}' has {len(values)} rows for a dataset of {len(self)}")
         self.tensors[name] = values
+
+    def cache_predictions(self, predict: Callable[[torch.Tensor], dict[str, tuple[torch.Tensor, torch.Tensor]]]) -> None:
+        """Fill the per-row caches from ``predict(pose_2d (N, 17, 2))`` on the recorded rows, which gives for
+        each name (its value for every row, its value for that row's mirrored copy): rows N..2N-1 of a
+        flip-augmented dataset get the second."""
+        for name, (recorded, mirrored) in predict(self.tensors["pose_2d"][: self.n]).items():
+            self.set_cache(name, torch.cat([recorded, mirrored]) if self.flip else recorded)
 
     def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
         return {k: v[i] for k, v in self.tensors.items()}

@@ -25,12 +25,28 @@ def lr_factor(epoch: int, decay: float, decay_every_5: float) -> float:
     return factor
 
 
-def build_optimizer(params, optim_cfg) -> tuple[torch.optim.Optimizer, torch.optim.lr_scheduler.LambdaLR]:
-    """Adam (amsgrad) with the per-epoch schedule."""
-    opt = torch.optim.Adam(params, lr=optim_cfg["lr"], amsgrad=optim_cfg.get("amsgrad", True))
-    decay, every5 = optim_cfg.get("decay", 0.95), optim_cfg.get("decay_every_5", 0.5)
-    sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda e: lr_factor(e, decay, every5))
-    return opt, sched
+class PublishedAdam(torch.optim.Adam):
+    """Both stages' optimiser: Adam (amsgrad) whose :meth:`schedule` is the published per-epoch LR decay.
+
+    The ``optim`` config names it with ``_partial_: true`` (``hydra.utils.instantiate`` gives the factory
+    ``params -> optimiser`` the LightningModules take): a checkpoint's stored config may only name drpose
+    classes (:mod:`drpose.trust`), so the class lives here rather than as ``torch.optim.Adam``.
+    """
+
+    def __init__(self, params, lr: float, amsgrad: bool = True, decay: float = 0.95, decay_every_5: float = 0.5) -> None:
+        super().__init__(params, lr=lr, amsgrad=amsgrad)
+        self.decay, self.decay_every_5 = decay, decay_every_5
+
+    def schedule(self) -> torch.optim.lr_scheduler.LambdaLR:
+        """The per-epoch schedule of :func:`lr_factor` on this optimiser (stepped once per epoch)."""
+        decay, every5 = self.decay, self.decay_every_5
+        return torch.optim.lr_scheduler.LambdaLR(self, lambda e: lr_factor(e, decay, every5))
+
+
+def lightning_optimizers(optimizer: Callable[..., PublishedAdam], params) -> dict:
+    """``configure_optimizers``' answer for an optimiser factory: the optimiser and its per-epoch schedule."""
+    opt = optimizer(params)
+    return {"optimizer": opt, "lr_scheduler": {"scheduler": opt.schedule(), "interval": "epoch"}}
 
 
 # The refiner's conditioning pose y_bar (``refiner.condition``) for the normal and the mirrored flip pass:

@@ -1,50 +1,41 @@
-"""Stage 2 and evaluation: a frozen initial predictor and the trainable diffusion refiner
-(docs/method.md#training, docs/method.md#diffusion)."""
+"""Stage 2 and the test-time predictions: a frozen initial predictor and the trainable diffusion refiner
+(docs/method.md#training, docs/method.md#diffusion). The test pass is scored by
+:class:`drpose.callbacks.evaluation.PoseEvaluation`."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import lightning as L
 import torch
+from torch import nn
 from torchmetrics import MeanMetric
 
 from drpose.diffusion.reduction import average
 from drpose.diffusion.refine import refine
-from drpose.diffusion.schedule import create_diffusion
-from drpose.evaluator import PoseEvaluator
+from drpose.diffusion.schedule import GaussianDiffusion
 from drpose.lit.common import (
     CONDITION_OF_OLD_CHECKPOINTS,
-    LOSSES,
-    build_optimizer,
     check_condition,
     conditioning,
     flip_mean,
+    lightning_optimizers,
     predict_dataset,
     predictor_passes,
 )
-from drpose.lit.predictor_module import predictor_from_cfg
 from drpose.metrics.functional import mpjpe
-from drpose.metrics.pose_error import distributed_padding_mask
 from drpose.models.layers import zero_root
-from drpose.models.registry import build_refiner
 
-NO_REFINER = "none"
-# Keys of a refiner config that are not constructor arguments.
-REFINER_META_KEYS = ("name", "condition")
-
-
-def refiner_from_cfg(rcfg: dict[str, Any]) -> torch.nn.Module | None:
-    """Build the refiner named in a ``refiner`` config group (None for ``refiner=none``)."""
-    if rcfg["name"] == NO_REFINER:
-        return None
-    return build_refiner(rcfg["name"], **{k: v for k, v in rcfg.items() if k not in REFINER_META_KEYS})
+# Validation of stage 2 (model selection): one hypothesis, one step, as the paper's tables.
+VAL_SAMPLER = {"H": 1, "K": 1}
+# The keys of a sampler setting that are keyword arguments of refine (``stop`` is drpose.stopping's).
+SAMPLER_KEYS = ("method", "H", "K", "eta", "flip", "seed", "chunk_rows", "precision", "compile")
 
 
 def sampler_kwargs(scfg: dict[str, Any]) -> dict[str, Any]:
     """Keyword arguments of :func:`drpose.diffusion.refine.refine` from a ``sampler`` config."""
-    keys = ("method", "H", "K", "eta", "flip", "seed", "chunk_rows", "precision")
-    return {k: scfg[k] for k in keys if k in scfg}
+    return {k: scfg[k] for k in SAMPLER_KEYS if k in scfg}
 
 
 def root_relative(poses: torch.Tensor) -> torch.Tensor:
@@ -57,27 +48,64 @@ def root_relative(poses: torch.Tensor) -> torch.Tensor:
 class DRPoseModule(L.LightningModule):
     """Frozen predictor (always eval mode, no gradients, outputs cached per split) + refiner.
 
-    ``refiner.condition`` (stored in the checkpoint's config, so evaluation uses what was trained) picks the
-    conditioning pose y_bar: see :data:`drpose.lit.common.CONDITIONS`.
+    Every part is passed in (:func:`drpose.lit.build.drpose_module` builds them from a resolved config):
+
+    - ``predictor``: the trained initial predictor, ``(B, 17, 2) -> (B, 17, 3)``, frozen here;
+    - ``refiner``: the diffusion refiner (None: the predictor alone, ``refiner=none``);
+    - ``diffusion``: the noise schedule (:class:`~drpose.diffusion.schedule.GaussianDiffusion`);
+    - ``loss``: stage 2's training loss on the x0-prediction, ``(pred, target) -> scalar``;
+    - ``optimizer``: a factory ``params -> optimiser`` with a ``schedule()`` (``optim``, ``_partial_: true``);
+    - ``sampler``: keyword arguments of :func:`drpose.diffusion.refine.refine` for the test pass (``sampler``
+      group; ``return_steps`` adds every step); ``val_sampler`` overrides them in validation (H, K);
+    - ``condition``: the conditioning pose y_bar, see :data:`drpose.lit.common.CONDITIONS`;
+    - ``calibration``: a checkpoint's per-K scales of the spread (:mod:`drpose.calibrate`), or None;
+    - ``config``: the resolved config the parts were built from. It is never read here: it is stored as the
+      hyper-parameters, so that every checkpoint describes itself (:func:`drpose.runner.load_drpose`).
     """
 
-    def __init__(self, cfg: dict[str, Any]) -> None:
+    def __init__(
+        self,
+        predictor: nn.Module,
+        refiner: nn.Module | None,
+        diffusion: GaussianDiffusion,
+        loss: Callable[[torch.Tensor, torch.Tensor], torch.Tensor],
+        optimizer: Callable[..., torch.optim.Optimizer] | None,
+        sampler: dict[str, Any],
+        condition: str = CONDITION_OF_OLD_CHECKPOINTS,
+        val_sampler: dict[str, Any] | None = None,
+        calibration: dict[str, Any] | None = None,
+        config: dict[str, Any] | None = None,
+    ) -> None:
         super().__init__()
-        self.save_hyperparameters({"cfg": cfg, "kind": "drpose"})
-        self.cfg = cfg
-        self.predictor = predictor_from_cfg(cfg["predictor"])
+        self.save_hyperparameters({"cfg": config, "kind": "drpose"})
+        self.predictor = predictor
         self.predictor.requires_grad_(False)
-        self.refiner = refiner_from_cfg(cfg["refiner"])
-        self.condition = check_condition(cfg["refiner"].get("condition", CONDITION_OF_OLD_CHECKPOINTS))
-        self.diffusion = create_diffusion(**cfg["diffusion"])
-        self.loss_fn = LOSSES[cfg["stages"]["refiner"]["loss"]]
+        self.refiner = refiner
+        self.condition = check_condition(condition)
+        self.diffusion = diffusion
+        self.loss_fn = loss
+        self.optimizer = optimizer
+        self.sampler = dict(sampler)
+        self.val_sampler = dict(VAL_SAMPLER if val_sampler is None else val_sampler)
+        self.calibration = calibration
         self.val_mpjpe = MeanMetric()
         self.val_initial = MeanMetric()
-        self.evaluator: PoseEvaluator | None = None
-        self.figure_rows: set[int] = set()
-        self.figure_samples: list[dict[str, torch.Tensor]] = []
-        self.test_sampler = dict(cfg["sampler"])
-        self.per_step = False
+
+    @property
+    def cfg(self) -> dict[str, Any] | None:
+        """The stored config (read by bench/ and export/ for names and the schedule); never read here."""
+        return self.hparams["cfg"]
+
+    @property
+    def test_sampler(self) -> dict[str, Any]:
+        """The sampler settings (the name bench/ and export/ read)."""
+        return self.sampler
+
+    def with_sampler(self, sampler: dict[str, Any]) -> "DRPoseModule":
+        """A module with other sampler settings that shares this one's networks, schedule and calibration
+        (this one is left as it is): what an evaluation at another H, K or seed runs."""
+        return DRPoseModule(self.predictor, self.refiner, self.diffusion, self.loss_fn, self.optimizer, sampler,
+                            self.condition, self.val_sampler, self.calibration, self.cfg)
 
     # The official code leaves the frozen predictor in train mode (dropout, DropPath and BatchNorm statistics
     # keep changing; docs/method.md#fixes-to-the-published-code): here it is in eval mode whatever the
@@ -103,11 +131,12 @@ class DRPoseModule(L.LightningModule):
 
         ``y_bar``/``y_bar_flipped``: the conditioning of the normal/mirrored pass (:meth:`conditioning`);
         ``y_bar_flipped`` may be left out only with ``refiner.condition=flip_mean`` (it is flip(y_bar)).
+        ``kw`` overrides the module's sampler settings for this call.
         """
         if y_bar_flipped is None and self.condition != "flip_mean":
             raise ValueError(f"hypotheses: refiner.condition={self.condition} needs y_bar_flipped = f(flip x) "
                              "(use DRPoseModule.conditioning(x))")
-        scfg = {**self.test_sampler, **kw}
+        scfg = {**self.sampler, **kw}
         return_steps = scfg.pop("return_steps", False)
         out = refine(
             self.refiner, batch["pose_2d"], y_bar, self.diffusion, sample_ids=batch["index"],
@@ -117,11 +146,19 @@ class DRPoseModule(L.LightningModule):
         return root_relative(hyps), None if steps is None else root_relative(steps)
 
     # ---- stage 2 training -------------------------------------------------------------------------
+    def cached_poses(self, pose_2d: torch.Tensor) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
+        """What the DataModule caches per row (:meth:`drpose.data.datamodule.PoseDataModule.cache_predictions`):
+        for 2D poses x (N, 17, 2), each name's value for x and for its mirror flip(x): ``initial`` (flip TTA),
+        ``y_bar`` and ``y_bar_flipped`` (the conditioning of the normal and the mirrored pass). One predictor
+        pass serves both: f(x) and f(flip x) of x are f(flip x') and f(x') of its mirror x' = flip x."""
+        plain, mirrored = predict_dataset(self.predictor, pose_2d)  # (N, 17, 3) each
+        of_x = (flip_mean(plain, mirrored), *conditioning(plain, mirrored, self.condition))
+        of_mirror = (flip_mean(mirrored, plain), *conditioning(mirrored, plain, self.condition))
+        return {name: (a, b) for name, a, b in zip(("initial", "y_bar", "y_bar_flipped"), of_x, of_mirror)}
+
     def on_fit_start(self) -> None:
-        """Cache the frozen predictor's outputs once per split (it is deterministic in eval mode)."""
-        dm = self.trainer.datamodule
-        for split in [s for s in ("train", "val") if dm.has_split(s)]:
-            cache_predictions(self.predictor, dm.dataset(split), self.condition)
+        """The DataModule caches the frozen predictor's outputs once per split (deterministic in eval mode)."""
+        self.trainer.datamodule.cache_predictions(self.cached_poses, splits=("train", "val"))
 
     def training_step(self, batch: dict[str, torch.Tensor], batch_idx: int) -> torch.Tensor:
         y0, y_bar, x = batch["pose_3d"], batch["y_bar"], batch["pose_2d"]  # x0 target: ground truth, metres
@@ -133,8 +170,7 @@ class DRPoseModule(L.LightningModule):
         return loss
 
     def validation_step(self, batch: dict[str, torch.Tensor], batch_idx: int) -> None:
-        st = self.cfg["stages"]["refiner"]
-        hyps, _ = self.hypotheses(batch, batch["y_bar"], batch["y_bar_flipped"], H=st["val_H"], K=st["val_K"])
+        hyps, _ = self.hypotheses(batch, batch["y_bar"], batch["y_bar_flipped"], **self.val_sampler, return_steps=False)
         self.val_mpjpe.update(mpjpe(average(hyps), batch["pose_3d"]) * 1000.0)
         self.val_initial.update(mpjpe(batch["initial"], batch["pose_3d"]) * 1000.0)
 
@@ -145,66 +181,17 @@ class DRPoseModule(L.LightningModule):
         self.val_initial.reset()
 
     def configure_optimizers(self) -> dict[str, Any]:
-        opt, sched = build_optimizer(self.refiner.parameters(), self.cfg["optim"])
-        return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "epoch"}}
+        return lightning_optimizers(self.optimizer, self.refiner.parameters())
 
-    # ---- evaluation -------------------------------------------------------------------------------
-    def on_test_start(self) -> None:
-        ds = self.trainer.datamodule.evaluation_dataset()
-        arrays = ds.arrays
-        k = int(self.test_sampler["K"]) if self.per_step and self.refiner is not None else 0
-        modes = () if self.refiner is None else None
-        kw = {} if modes is None else {"modes": modes}
-        plain = self.trainer.datamodule.plain_average
-        self.evaluator = PoseEvaluator(arrays.action_names, arrays.scene_names, num_steps=k, plain_average=plain,
-                                       **kw).to(self.device)
-        n_fig = int(self.cfg.get("eval", {}).get("figures", 0))
-        if n_fig > 0:
-            self.figure_rows = set(torch.linspace(0, ds.n - 1, n_fig).round().long().tolist())
-        self.figure_samples = []
-
+    # ---- evaluation: the predictions; drpose.callbacks.evaluation.PoseEvaluation scores them --------
     def predict_batch(self, batch: dict[str, torch.Tensor]):
-        """(initial (B, 17, 3), hypotheses (B, H, 17, 3) or None, steps (B, K, H, 17, 3) or None) of a test batch."""
+        """(initial (B, 17, 3), hypotheses (B, H, 17, 3) or None, steps (B, K, H, 17, 3) or None) of a test
+        batch, under the module's sampler settings (steps with ``return_steps``)."""
         initial, y_bar, y_bar_flipped = self.conditioning(batch["pose_2d"])
         if self.refiner is None:
             return initial, None, None
-        return (initial, *self.hypotheses(batch, y_bar, y_bar_flipped, return_steps=self.per_step))
+        return (initial, *self.hypotheses(batch, y_bar, y_bar_flipped))
 
-    def test_step(self, batch: dict[str, torch.Tensor], batch_idx: int) -> None:
+    def test_step(self, batch: dict[str, torch.Tensor], batch_idx: int) -> dict[str, torch.Tensor | None]:
         initial, hyps, steps = self.predict_batch(batch)
-        if self.trainer.world_size > 1:  # drop the rows DistributedSampler repeated as padding
-            keep = distributed_padding_mask(
-                self.trainer.datamodule.evaluation_dataset().n, self.trainer.world_size, self.trainer.global_rank,
-                batch_idx * self.trainer.datamodule.eval_batch_size, len(initial), device=initial.device,
-            )
-            batch = {k: v[keep] for k, v in batch.items()}
-            initial = initial[keep]
-            hyps = None if hyps is None else hyps[keep]
-            steps = None if steps is None else steps[keep]
-        self.evaluator.update(batch, initial, hyps, steps)
-        self._keep_figure_samples(batch, initial, hyps)
-
-    def _keep_figure_samples(self, batch, initial, hyps) -> None:
-        if not self.figure_rows:
-            return
-        for i, row in enumerate(batch["index"].tolist()):
-            if row in self.figure_rows:
-                sample = {"row": row, "initial": initial[i].cpu(), "ground_truth": batch["pose_3d"][i].cpu()}
-                if hyps is not None:
-                    sample["hypotheses"] = hyps[i].cpu()
-                    sample["refined"] = self.evaluator.reduce(hyps[i : i + 1], {k: v[i : i + 1] for k, v in batch.items()}, ("j_agg",))["j_agg"][0].cpu()
-                self.figure_samples.append(sample)
-
-
-def cache_predictions(predictor: torch.nn.Module, ds, condition: str) -> None:
-    """Per-row caches of a split: ``initial`` (flip TTA), ``y_bar`` and ``y_bar_flipped`` (the conditioning
-    of the normal and mirrored pass). Rows N..2N-1 of a flip-augmented split show flip(x), so their f(x)
-    is the f(flip x) of row i and the other way round."""
-    n = ds.n
-    plain, mirrored = predict_dataset(predictor, ds.tensors["pose_2d"][:n])  # (N, 17, 3) each
-    if len(ds) == 2 * n:  # rows N..2N-1 are the mirrored copies
-        plain, mirrored = torch.cat([plain, mirrored]), torch.cat([mirrored, plain])
-    y_bar, y_bar_flipped = conditioning(plain, mirrored, condition)
-    ds.set_cache("initial", flip_mean(plain, mirrored))
-    ds.set_cache("y_bar", y_bar)
-    ds.set_cache("y_bar_flipped", y_bar_flipped)
+        return {"initial": initial, "hypotheses": hyps, "steps": steps}

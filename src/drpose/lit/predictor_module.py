@@ -2,31 +2,32 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import lightning as L
 import torch
 from torchmetrics import MeanMetric
 
-from drpose.lit.common import LOSSES, build_optimizer, predict_with_flip
+from drpose.lit.common import lightning_optimizers, predict_with_flip
 from drpose.metrics.functional import mpjpe
-from drpose.models.registry import build_predictor
-
-def predictor_from_cfg(pcfg: dict[str, Any]) -> torch.nn.Module:
-    """Build the predictor named in a ``predictor`` config group (every key but ``name`` is an argument)."""
-    kwargs = {k: v for k, v in pcfg.items() if k != "name"}
-    return build_predictor(pcfg["name"], **kwargs)
 
 
 class PredictorModule(L.LightningModule):
-    """The predictor alone, trained with (weighted) MPJPE and flip augmentation; selected on val MPJPE."""
+    """The predictor alone, trained with (weighted) MPJPE and flip augmentation; selected on val MPJPE.
 
-    def __init__(self, cfg: dict[str, Any]) -> None:
+    Parts as :class:`drpose.lit.drpose_module.DRPoseModule`'s (built by :func:`drpose.lit.build.predictor_module`):
+    the ``predictor``, the ``loss`` ``(pred, target) -> scalar``, the ``optimizer`` factory and the resolved
+    ``config``, stored as the hyper-parameters and never read here.
+    """
+
+    def __init__(self, predictor: torch.nn.Module, loss: Callable[[torch.Tensor, torch.Tensor], torch.Tensor],
+                 optimizer: Callable[..., torch.optim.Optimizer], config: dict[str, Any] | None = None) -> None:
         super().__init__()
-        self.save_hyperparameters({"cfg": cfg, "kind": "predictor"})
-        self.cfg = cfg
-        self.predictor = predictor_from_cfg(cfg["predictor"])
-        self.loss_fn = LOSSES[cfg["stages"]["predictor"]["loss"]]
+        self.save_hyperparameters({"cfg": config, "kind": "predictor"})
+        self.predictor = predictor
+        self.loss_fn = loss
+        self.optimizer = optimizer
         self.val_mpjpe = MeanMetric()
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -47,5 +48,4 @@ class PredictorModule(L.LightningModule):
         self.val_mpjpe.reset()
 
     def configure_optimizers(self) -> dict[str, Any]:
-        opt, sched = build_optimizer(self.predictor.parameters(), self.cfg["optim"])
-        return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "epoch"}}
+        return lightning_optimizers(self.optimizer, self.predictor.parameters())
