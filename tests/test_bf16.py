@@ -70,3 +70,17 @@ def test_bf16_refine_under_inference_mode(sgct):
     with torch.inference_mode():
         inside = refine(sgct, x, y_bar, diffusion, H=2, K=2, precision="bf16")
     assert torch.equal(inside, refine(sgct, x, y_bar, diffusion, H=2, K=2, precision="bf16"))
+
+
+def test_bf16_attention_is_softmax_attention():
+    """The eval-mode bf16 attention against the definition computed in float64 by hand."""
+    from drpose.models.layers import bf16_attention
+
+    g = torch.Generator().manual_seed(5)
+    q, k, v = (torch.randn(3, 2, 17, 8, generator=g) for _ in range(3))
+    w = torch.exp((q.double() @ k.double().transpose(-1, -2)) / 8 ** 0.5)
+    expected = (w / w.sum(-1, keepdim=True)) @ v.double()
+    out = bf16_attention(q.bfloat16(), k.bfloat16(), v.bfloat16())
+    assert out.dtype == torch.bfloat16
+    assert (out.double() - expected).abs().max() < 0.05  # bf16 inputs: ~2^-8 relative per product
+    assert torch.allclose(bf16_attention(q, k, v).double(), expected, atol=1e-5)  # exact in fp32

@@ -69,9 +69,22 @@ class JointSelfAttention(nn.Module):
         j, b, c = x.shape
         qkv = self.qkv(x).view(j, b, 3, self.num_heads, c // self.num_heads)
         q, k, v = qkv.permute(2, 1, 3, 0, 4).unbind(0)  # each (B, H, J, d)
-        out = F.scaled_dot_product_attention(q, k, v, dropout_p=self.attn_drop if self.training else 0.0)
+        if q.dtype == torch.bfloat16 and not self.training:
+            out = bf16_attention(q, k, v)  # (B, H, J, d)
+        else:
+            out = F.scaled_dot_product_attention(q, k, v, dropout_p=self.attn_drop if self.training else 0.0)
         out = out.permute(2, 0, 1, 3).reshape(j, b, c)  # (J, B, C)
         return self.proj_drop(self.proj(out))
+
+
+def bf16_attention(q: Tensor, k: Tensor, v: Tensor) -> Tensor:
+    """``softmax(q k^T / sqrt(d)) v`` with bf16 products and the softmax in fp32, for (B, H, J, d) inputs.
+
+    At J = 17 joints the CPU flash-attention kernel spends more time tiling than computing (docs/benchmarks.md,
+    bf16 profile); two small batched GEMMs and a fused softmax are faster, and the fp32 softmax is more exact.
+    """
+    scores = (q @ k.transpose(-1, -2)).float() * (q.shape[-1] ** -0.5)  # (B, H, J, J)
+    return scores.softmax(dim=-1).to(v.dtype) @ v  # (B, H, J, d)
 
 
 def modulate(x: Tensor, shift: Tensor, scale: Tensor) -> Tensor:
