@@ -91,10 +91,9 @@ def test_eval_train_and_prepare_mistakes(tmp_path, monkeypatch, capsys, fake_ckp
     one_error_line(run_entry("eval", tmp_path, monkeypatch, capsys, f"ckpt_path={fake_ckpt}"), str(fake_ckpt))
     no_run = tmp_path / "no_run"
     one_error_line(run_entry("train", tmp_path, monkeypatch, capsys, f"ckpt_path={no_run}"), str(no_run))
-    # A data folder is first read inside Lightning's fit, after its INFO lines (seed, devices): the error is the
-    # last line, still without a traceback.
+    # The data folder is checked before Lightning prints its INFO lines (seed, devices): the only line.
     err = run_entry("train", tmp_path, monkeypatch, capsys, "data=cmu", f"data.root={tmp_path / 'nodata'}")
-    one_error_line(err.splitlines()[-1], str(tmp_path / "nodata"))
+    one_error_line(err, f"data.root={tmp_path / 'nodata'}", "does not exist")
     from drpose.prepare.cli import main as prepare
 
     capsys.readouterr()
@@ -161,3 +160,49 @@ def test_predict_script_prints_one_line(tmp_path):
                               f"hydra.run.dir={tmp_path / 'run'}"])
     assert proc.returncode == USER_ERROR_EXIT and "Traceback" not in proc.stdout + proc.stderr
     one_error_line(proc.stderr, str(missing))
+
+
+def cli_error(tmp_path: Path, *argv: str | Path) -> str:
+    """``python argv...`` in a subprocess: exit code 2, nothing on stdout, one ``error:`` line on stderr."""
+    proc = run_cli(tmp_path, [str(a) for a in argv])
+    assert proc.returncode == USER_ERROR_EXIT, proc.stderr[-3000:]
+    assert "Traceback" not in proc.stdout + proc.stderr and proc.stdout == "", proc.stdout + proc.stderr
+    return proc.stderr
+
+
+def test_train_config_mistakes_print_one_line(tmp_path):
+    run = f"hydra.run.dir={tmp_path / 'run'}"
+    nodata = tmp_path / "nodata"
+    one_error_line(cli_error(tmp_path, REPO / "train.py", "data=cmu", f"data.root={nodata}", run),
+                   f"data.root={nodata} does not exist")
+    (tmp_path / "empty").mkdir()  # a folder without the dataset's files: the first missing one is named
+    one_error_line(cli_error(tmp_path, REPO / "train.py", "data=cmu", f"data.root={tmp_path / 'empty'}", run),
+                   "data.file_3d", str(tmp_path / "empty" / "data_3d_cmu.npz"))
+    # a key that is not in the config: Hydra's own error (several lines, exit 1) becomes one line with the keys
+    one_error_line(cli_error(tmp_path, REPO / "train.py", "data=cmu", "data.roots=/x", run),
+                   "data.roots is not an option of data", "root, skip_actions", "+data.roots=")
+    one_error_line(cli_error(tmp_path, REPO / "train.py", "data=cmuu", run), "data/cmuu", "cmu", "synthetic")
+
+
+def test_eval_config_mistakes_print_one_line(tmp_path, tiny_refiner_ckpt):
+    run = f"hydra.run.dir={tmp_path / 'run'}"
+    ckpt = f"ckpt_path={tiny_refiner_ckpt}"
+    # data.* keys eval.py knows (data=from_ckpt) are listed; one of the checkpoint's dataset's other options
+    # needs a "+", and an unknown one is named with that dataset's options
+    one_error_line(cli_error(tmp_path, REPO / "eval.py", ckpt, "data.bogus_key=1", run),
+                   "data.bogus_key is not an option of data", "test_subjects", "+data.bogus_key=")
+    one_error_line(cli_error(tmp_path, REPO / "eval.py", ckpt, "+data.bogus_key=1", run),
+                   "data.bogus_key is not an option of the checkpoint's dataset",
+                   "drpose.data.synthetic.SyntheticDataModule", "motion_seed")
+    nodata = tmp_path / "nodata"
+    one_error_line(cli_error(tmp_path, REPO / "eval.py", ckpt, "data=cmu", f"data.root={nodata}", run),
+                   f"data.root={nodata} does not exist")
+
+
+def test_prepare_mistakes_print_one_line(tmp_path):
+    absent = tmp_path / "absent"
+    one_error_line(cli_error(tmp_path, "-m", "drpose.prepare.cli", "check", absent), str(absent))
+    one_error_line(cli_error(tmp_path, "-m", "drpose.prepare.cli", "mocap", tmp_path / "walk.bvh", "--output",
+                             tmp_path / "out.npz"), str(tmp_path / "walk.bvh"))
+    one_error_line(cli_error(tmp_path, "-m", "drpose.prepare.cli", "3dhp", "--source", absent, "--output",
+                             tmp_path / "out"), str(absent))

@@ -12,7 +12,8 @@ from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
 import drpose.config  # noqa: F401  (registers resolvers)
-from drpose.errors import reports_user_errors
+from drpose.config_checks import check_data_files
+from drpose.errors import UserError, reports_override_errors, reports_user_errors
 from drpose.locations import conf_dir
 from drpose.runner import load_drpose, run_test
 
@@ -42,8 +43,8 @@ def data_config(cfg: DictConfig, stored: dict[str, Any]) -> dict[str, Any]:
         if value is None:
             continue
         if key not in merged:
-            raise KeyError(f"data.{key} is not an option of the checkpoint's dataset ({merged.get('_target_')}); "
-                           f"its options: {sorted(k for k in merged if not k.startswith('_'))}")
+            raise UserError(f"data.{key} is not an option of the checkpoint's dataset ({merged.get('_target_')}); "
+                            f"its options: {sorted(k for k in merged if not k.startswith('_'))}")
         merged[key] = value
     return merged
 
@@ -52,10 +53,12 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
     path = resolve_checkpoint(cfg.ckpt_path)
     module, stored = load_drpose(path)
     data_cfg = data_config(cfg, stored["data"])
+    check_data_files(data_cfg)  # a wrong data.root: one error line, before Lightning prints anything
     dm = instantiate(data_cfg)
     return run_test(module, dm, cfg, Path(cfg.paths.output_dir), extra={"checkpoint": str(path), "data": data_cfg})
 
 
+@reports_override_errors("eval")  # an override Hydra cannot apply: one error line (drpose.errors)
 @hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="eval")
 @reports_user_errors
 def main(cfg: DictConfig) -> float | None:

@@ -17,7 +17,7 @@ from lightning.pytorch.utilities.exceptions import SIGTERMException
 from omegaconf import DictConfig
 
 import drpose.config  # noqa: F401  (registers resolvers)
-from drpose.errors import reports_user_errors
+from drpose.errors import reports_override_errors, reports_user_errors
 from drpose.callbacks.divergence import DIVERGED_EXIT, DivergenceGuard, TrainingDiverged
 from drpose.callbacks.training import EpochSeed, SaveOnInterrupt
 from drpose.calibrate import calibrate_after_training
@@ -155,6 +155,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     return run_test(module, dm, cfg, run_dir, extra=extra)
 
 
+@reports_override_errors("train")  # an override Hydra cannot apply: one error line (drpose.errors)
 @hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="train")
 @reports_user_errors
 def main(cfg: DictConfig) -> float | None:
