@@ -88,7 +88,9 @@ def quick_result(tmp_path_factory) -> dict:
     out = tmp / "bench.json"
     threads = torch.get_num_threads()
     try:
-        main(["--quick", "--threads", "1", "--out", str(out), "--cache-dir", str(tmp / "cache")])
+        # The compiled rows are left out here (tens of seconds of compile); tests/test_compiled_sampler.py
+        # checks the compiled sampler against eager.
+        main(["--quick", "--threads", "1", "--no-compile", "--out", str(out), "--cache-dir", str(tmp / "cache")])
     finally:
         torch.set_num_threads(threads)
     return json.loads(out.read_text())
@@ -119,6 +121,19 @@ def test_quick_run_layout(quick_result: dict) -> None:
     assert _positive(b["poses_per_s"]) and _positive(b["mpjpe_fp32"]) and _positive(b["mpjpe_bf16"])
     assert b["delta_mm"] == pytest.approx(b["mpjpe_bf16"] - b["mpjpe_fp32"])
     assert r["refiner_profile"] and all(_positive(e["self_ms"]) for e in r["refiner_profile"][:3])
+    assert (b["H"], b["K"]) == (10, 10) and b["compile"] is False and b["test_poses"] == 8
+    assert b["speedup"] == pytest.approx(b["poses_per_s"] / b["poses_per_s_fp32"])
+    assert "data=synthetic" in b["poses"] and r["settings"]["data"] == "synthetic"
+    e = r["eval"]
+    assert (e["H"], e["K"], e["poses"]) == (10, 10, 8) and _positive(e["poses_per_s"])
+    fp32_h10k10 = next(s for s in r["sampling"] if (s["H"], s["K"]) == (10, 10))
+    assert e["vs_sampling"] == pytest.approx(e["poses_per_s"] / fp32_h10k10["poses_per_s"])
+    x = r["export"]
+    assert x["batch"] == 2 and _positive(x["poses_per_s"]) and _positive(x["eager_poses_per_s"])
+    assert x["matches_eager"] and x["max_abs_diff_mm"] < 1e-3  # same seed, same noise: fp32 rounding only
+    c = r["contended"]
+    assert c["threads"]["one_thread"] == 1 and all(_positive(c[k + "_per_s"]) for k in c["threads"])
+    assert r["targets"]["export_max_abs_diff_mm"]["met"] is True
 
 
 def test_quick_run_identities(quick_result: dict) -> None:
@@ -178,11 +193,37 @@ def test_comparisons_on_hand_made_numbers() -> None:
     # dense: 9.6 poses/s x (2 x 50 + 2 x 10 x 10 x 20 MFLOP) = 39.36 GFLOP/s of 100
     dense = targets["sampling_H10_K10_dense_fraction_of_fp32_matmul"]
     assert dense["achieved"] == pytest.approx(0.3936) and dense["met"]
+    # Round 2: 50 GFLOP/s of 100 is exactly the 0.5 target; rows that were not measured are "not measured".
+    assert targets["sampling_H10_K10_fraction_of_fp32_matmul"]["met"] and targets["training_round2"]["met"] is False
+    assert targets["bf16_speedup"]["met"] is None and targets["eval_vs_sampling"]["met"] is None
+
+
+def test_round2_targets_compare_in_the_stated_direction() -> None:
+    base = {"machine": {"fp32_matmul_gflops": 100.0, "bf16_matmul_gflops": 600.0},
+            "sampling": [{"H": 10, "K": 10, "batch": 512, "precision": "fp32", "poses_per_s": 8.0, "gflops": 40.0},
+                         {"H": 10, "K": 10, "batch": 512, "precision": "fp32", "compile": True, "poses_per_s": 11.0,
+                          "gflops": 55.0}],
+            "scaling": [], "refiner": {"batch": 1024, "poses_per_s": 1.0, "gflops": 1.0, "mflop_per_pose": 1.0},
+            "predictor": {"batch": 1024, "poses_per_s": 1.0, "gflops": 1.0, "mflop_per_pose": 1.0},
+            "training": {"batch": 512, "samples_per_s": 1600.0, "gflops": 1.0},
+            "naive": {"poses_per_s": 1.0, "batched_poses_per_s": 1.0},
+            "bf16": {"speedup": 2.5, "delta_mm": -0.3, "gflops": 60.0}, "eval": {"vs_sampling": 0.7},
+            "export": {"max_abs_diff_mm": 2.5e-4}}
+    add_comparisons(base)
+    t = base["targets"]
+    # the compiled row (0.55) is the faster fp32 row; the eager one (0.40) alone would miss the target
+    assert t["sampling_H10_K10_fraction_of_fp32_matmul"]["achieved"] == pytest.approx(0.55)
+    assert t["sampling_H10_K10_fraction_of_fp32_matmul"]["row"] == "compiled"
+    assert base["ratios_vs_public_code"]["sampling_H10_K10"] == pytest.approx(8.0 / 4.8)  # eager row only
+    assert t["bf16_speedup"]["met"] and not t["bf16_abs_delta_mm"]["met"]  # |-0.3| > 0.2
+    assert not t["eval_vs_sampling"]["met"]  # 0.7 < 1 / 1.3 = 0.769
+    assert t["export_max_abs_diff_mm"]["met"] and t["training_round2"]["met"]
 
 
 def test_report_names_every_measurement(quick_result: dict) -> None:
     text = format_report(quick_result)
     for label in ("sampling H=10 K=10 B=4 flip fp32", "training B=32", "refiner pass sgct_prm", "predictor dcgct",
-                  "naive refine_naive H=10 K=1", "scaling (batch 1)", "bf16 sampling H=1 K=10", "peak memory",
+                  "naive refine_naive H=10 K=1", "scaling (batch 1)", "bf16 sampling H=10 K=10", "eval test loop H=10 K=10",
+                  "export (ONNX", "beside a busy", "peak memory",
                   "top ops of one refiner pass"):
         assert label in text

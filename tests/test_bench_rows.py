@@ -6,7 +6,7 @@ import time
 
 import torch
 
-from drpose.bench_contended_row import bench_contended
+from drpose.bench.contended_row import bench_contended
 
 
 def test_contended_row_runs_beside_a_busy_child():

@@ -111,3 +111,16 @@ def test_runner_errors(exported, tmp_path):
 def test_export_unknown_format(exported, tmp_path):
     with pytest.raises(ValueError, match="format=tflite"):
         export(compose("export", tmp_path, ["ckpt_path=unused.ckpt", "format=tflite"]))
+
+
+def test_export_refuses_the_paper_conditioning(tmp_path):
+    """The graphs condition on the flip-averaged pose: a refiner.condition=paper checkpoint is refused (one line)."""
+    from drpose.errors import UserError
+
+    cfg = copy.deepcopy(CFG)
+    cfg["refiner"]["condition"] = "paper"
+    module = drpose_module(copy.deepcopy(cfg)).eval()
+    ckpt = tmp_path / "paper.ckpt"
+    save_checkpoint({"kind": "drpose", "cfg": cfg, "state_dict": module.state_dict()}, ckpt)
+    with pytest.raises(UserError, match="refiner.condition=paper.*flip_mean"):
+        export(compose("export", tmp_path, [f"ckpt_path={ckpt}", f"out_dir={tmp_path / 'onnx'}"]))

@@ -1,5 +1,5 @@
 """The benchmark's model and data: the repository's configs composed by Hydra, as ``python train.py`` composes
-them (``predictor=<name> refiner=<name> data=synthetic``), or a trained ``--ckpt``."""
+them (``predictor=<name> refiner=<name> data=<synthetic | cmu>``), or a trained ``--ckpt``."""
 
 from __future__ import annotations
 
@@ -23,10 +23,25 @@ from drpose.runner import load_drpose
 MODULE_KEYS = ("predictor", "refiner", "diffusion", "sampler", "optim", "stages")
 
 
-def compose_config(args: argparse.Namespace, data_overrides: dict[str, Any]) -> DictConfig:
-    """The ``train`` config of ``--conf-dir`` with ``--predictor``, ``--refiner``, ``--seed``, the synthetic data
-    (``data_overrides`` as ``data.<key>=<value>``) and ``--cache-dir``."""
-    overrides = [f"predictor={args.predictor}", f"refiner={args.refiner}", "data=synthetic", f"seed={args.seed}"]
+# Rows per split of a real dataset in the benchmark (evenly spaced, so every clip is represented): enough for
+# 16 training steps at batch 512 and for the test poses of the sampling rows.
+REAL_DATA_LIMIT = 8192
+
+
+def data_choice(args: argparse.Namespace) -> tuple[str, dict[str, Any]]:
+    """(``conf/data`` option, overrides) of the benchmark's inputs: ``--data``, where ``auto`` takes the data a
+    ``--ckpt`` was trained on when that is CMU (its test poses, its 2D source) and the synthetic data otherwise."""
+    stored = load_drpose(args.ckpt)[1].get("data", {}) if args.ckpt is not None else {}
+    trained_on_cmu = str(stored.get("_target_", "")).endswith("CMUDataModule")
+    choice = args.data if args.data != "auto" else ("cmu" if trained_on_cmu else "synthetic")
+    overrides = {"keypoints": stored["keypoints"]} if choice == "cmu" and trained_on_cmu else {}
+    return choice, overrides
+
+
+def compose_config(args: argparse.Namespace, data: str, data_overrides: dict[str, Any]) -> DictConfig:
+    """The ``train`` config of ``--conf-dir`` with ``--predictor``, ``--refiner``, ``--seed``, the data option
+    ``data`` (``data_overrides`` as ``data.<key>=<value>``) and ``--cache-dir``."""
+    overrides = [f"predictor={args.predictor}", f"refiner={args.refiner}", f"data={data}", f"seed={args.seed}"]
     overrides += [f"data.{k}={'null' if v is None else v}" for k, v in data_overrides.items()]
     if args.cache_dir is not None:
         overrides.append(f"paths.cache_dir={Path(args.cache_dir).resolve()}")
@@ -48,7 +63,7 @@ def build_module(args: argparse.Namespace, cfg: DictConfig, device: torch.device
 
 
 def build_data(cfg: DictConfig) -> L.LightningDataModule:
-    """The embedded synthetic dataset exactly as the composed ``data`` group configures it, set up."""
+    """The DataModule exactly as the composed ``data`` group configures it, set up."""
     dm = instantiate(OmegaConf.to_container(cfg.data, resolve=True))
     dm.setup()
     return dm

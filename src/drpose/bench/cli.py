@@ -47,8 +47,16 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     p.add_argument("--chunk-rows", dest="chunk_rows", type=int, default=None,
                    help="sampler.chunk_rows (default: the sampler config)")
     p.add_argument("--naive", type=hk, default=(10, 1), help="HxK of the refine_naive comparison (default 10x1)")
-    p.add_argument("--bf16-hk", dest="bf16_hk", type=hk, default=(1, 10), help="HxK of the bf16 check (default 1x10)")
+    p.add_argument("--bf16-hk", dest="bf16_hk", type=hk, default=(10, 10),
+                   help="HxK of the bf16, compiled, eval and export rows (default 10x10)")
     p.add_argument("--no-bf16", dest="no_bf16", action="store_true", help="skip the bf16 speed and MPJPE check")
+    p.add_argument("--no-compile", dest="no_compile", action="store_true",
+                   help="skip the torch.compile rows (sampler.compile=true; each compile takes tens of seconds)")
+    p.add_argument("--no-export", dest="no_export", action="store_true", help="skip the exported (ONNX) sampler row")
+    p.add_argument("--contended-hk", dest="contended_hk", type=hk, default=(10, 1),
+                   help="HxK of the row timed beside a busy process (default 10x1)")
+    p.add_argument("--data", choices=("auto", "synthetic", "cmu"), default="auto",
+                   help="inputs: auto = the CMU test poses when --ckpt was trained on CMU, else synthetic")
     p.add_argument("--train-epochs", dest="train_epochs", type=int, default=1,
                    help="epochs of the training measurement")
     p.add_argument("--ckpt", type=Path, default=None, help="trained refiner checkpoint (default: random weights)")

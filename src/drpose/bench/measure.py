@@ -22,37 +22,43 @@ from drpose.metrics.functional import mpjpe
 
 
 def sampling_fn(module: DRPoseModule, x: torch.Tensor, ids: torch.Tensor, H: int, K: int, precision: str,
-                chunk_rows: int, naive: bool = False) -> Callable[[], torch.Tensor]:
-    """End to end from 2D: the predictor with flip TTA, then H x K refinement with flip TTA (docs/method.md#cost)."""
+                chunk_rows: int, naive: bool = False, compile: bool = False) -> Callable[[], torch.Tensor]:
+    """End to end from 2D: the predictor with flip TTA, then H x K refinement with flip TTA (docs/method.md#cost),
+    through ``DRPoseModule.conditioning`` and ``hypotheses`` as eval.py (either ``refiner.condition``)."""
     def run() -> torch.Tensor:
         with torch.inference_mode():
-            initial = module.initial(x)  # (B, 17, 3)
+            _, y_bar, y_bar_flipped = module.conditioning(x)  # (B, 17, 3) each
             if naive:
                 s = module.test_sampler
-                return refine_naive(module.refiner, x, initial, module.diffusion, H=H, K=K, eta=s["eta"], flip=True,
-                                    seed=s["seed"], sample_ids=ids)
+                return refine_naive(module.refiner, x, y_bar, module.diffusion, H=H, K=K, eta=s["eta"], flip=True,
+                                    seed=s["seed"], sample_ids=ids, y_bar_flipped=y_bar_flipped)
             batch = {"pose_2d": x, "index": ids}
-            return module.hypotheses(batch, initial, H=H, K=K, flip=True, precision=precision,
-                                     chunk_rows=chunk_rows)[0]  # (B, H, 17, 3)
+            return module.hypotheses(batch, y_bar, y_bar_flipped, H=H, K=K, flip=True, precision=precision,
+                                     chunk_rows=chunk_rows, compile=compile)[0]  # (B, H, 17, 3)
     return run
 
 
 def bench_sampling(module: DRPoseModule, x: torch.Tensor, H: int, K: int, *, precision: str, chunk_rows: int,
                    device: torch.device, min_time: float, memory: PeakMemory, flops_seen: dict[tuple, int],
-                   naive: bool = False) -> dict[str, Any]:
+                   naive: bool = False, compile: bool = False) -> dict[str, Any]:
     """Poses/s of one (H, K) at batch len(x) (warm-up: the same rows with K=1), FLOPs counted on one pose
-    (rows are independent, so FLOPs are linear in the batch; ``flops_seen`` keeps the counts of this run)."""
+    (rows are independent, so FLOPs are linear in the batch; ``flops_seen`` keeps the counts of this run).
+    A compiled row does the eager row's work (its FLOPs are counted eagerly: the counter cannot see inside
+    a compiled graph); its warm-up call includes the compile."""
     ids = torch.arange(len(x), device=device)
-    make = lambda n, k: sampling_fn(module, x[:n], ids[:n], H, k, precision, chunk_rows, naive)  # noqa: E731
+    make = lambda n, k, c=compile: sampling_fn(module, x[:n], ids[:n], H, k, precision, chunk_rows, naive, c)  # noqa: E731
     key = (H, K, precision, naive)
     if key not in flops_seen:
-        flops_seen[key] = count_flops(make(1, K))
+        flops_seen[key] = count_flops(make(1, K, False))
     flops = flops_seen[key]
     resettable = memory.reset()
-    rate = median_rate(make(len(x), K), len(x), device, min_time, warmup=make(len(x), 1))
-    return {"H": H, "K": K, "batch": len(x), "flip": True, "precision": precision, "poses_per_s": rate,
-            "mflop_per_pose": flops / 1e6, "gflops": rate * flops / 1e9,
-            "peak_memory_mb": memory.current() if resettable else None}
+    t0 = time.perf_counter()
+    make(len(x), 1)()  # warm-up (and, compiled, the compile of this shape)
+    warmup_s = time.perf_counter() - t0
+    rate = median_rate(make(len(x), K), len(x), device, min_time, warmup=lambda: None)
+    return {"H": H, "K": K, "batch": len(x), "flip": True, "precision": precision, "compile": compile,
+            "poses_per_s": rate, "mflop_per_pose": flops / 1e6, "gflops": rate * flops / 1e9,
+            "warmup_s": warmup_s, "peak_memory_mb": memory.current() if resettable else None}
 
 
 def bench_pass(fn: Callable[[], Any], rows: int, device: torch.device, min_time: float) -> dict[str, Any]:
@@ -139,23 +145,31 @@ def bench_training(module: DRPoseModule, dm: L.LightningDataModule, trainer_sett
             "mflop_per_sample": flops / rows / 1e6, "gflops": rate * flops / rows / 1e9}
 
 
-def split_mpjpe(module: DRPoseModule, dm: L.LightningDataModule, H: int, K: int, precision: str,
-               chunk_rows: int, device: torch.device) -> tuple[float, torch.Tensor]:
-    """MPJPE (mm) of the averaged hypotheses over the synthetic test split, and the hypotheses."""
-    ds = dm.dataset("test")
-    x, y0, ids = (ds.tensors[k].to(device) for k in ("pose_2d", "pose_3d", "index"))
-    hyps = sampling_fn(module, x, ids, H, K, precision, chunk_rows)()  # (N, H, 17, 3)
+def subset_mpjpe(module: DRPoseModule, x: torch.Tensor, y0: torch.Tensor, ids: torch.Tensor, H: int, K: int,
+                 precision: str, chunk_rows: int, compile: bool) -> tuple[float, torch.Tensor]:
+    """MPJPE (mm) of the averaged hypotheses (P-Agg) of these test poses against their ground truth."""
+    hyps = sampling_fn(module, x, ids, H, K, precision, chunk_rows, compile=compile)()  # (N, H, 17, 3)
     return float(mpjpe(average(hyps), y0).mean()) * 1000.0, hyps
 
 
-def bench_bf16(module: DRPoseModule, dm: L.LightningDataModule, x: torch.Tensor, H: int, K: int, fp32_rate: float,
-               weights: str, sample: dict[str, Any]) -> dict[str, Any]:
-    """``sampler.precision=bf16`` (refiner under autocast): its speed and its MPJPE change on the test split."""
-    row = bench_sampling(module, x, H, K, precision="bf16", **sample)
-    err32, hyp32 = split_mpjpe(module, dm, H, K, "fp32", sample["chunk_rows"], sample["device"])
-    err16, hyp16 = split_mpjpe(module, dm, H, K, "bf16", sample["chunk_rows"], sample["device"])
-    return {"H": H, "K": K, "batch": len(x), "poses_per_s": row["poses_per_s"], "poses_per_s_fp32": fp32_rate,
-            "speedup": row["poses_per_s"] / fp32_rate, "mflop_per_pose": row["mflop_per_pose"], "gflops": row["gflops"],
-            "mpjpe_fp32": err32, "mpjpe_bf16": err16, "delta_mm": err16 - err32,
+def bench_bf16(module: DRPoseModule, test: dict[str, torch.Tensor], x: torch.Tensor, H: int, K: int,
+               fp32_rows: dict[bool, dict[str, Any]], weights: str, poses: str, sample: dict[str, Any]) -> dict[str, Any]:
+    """``sampler.precision=bf16`` (a bf16 copy of the refiner), eager and compiled: speed against the fp32 rows
+    of the same run (``fp32_rows[compile]``), and the MPJPE change on the test poses ``test`` (2D, 3D, ids)
+    against the fp32 reference path (eager)."""
+    rows = {c: bench_sampling(module, x, H, K, precision="bf16", compile=c, **sample) for c in fp32_rows}
+    best = max(rows, key=lambda c: rows[c]["poses_per_s"])
+    chunk = sample["chunk_rows"]
+    args = (test["pose_2d"], test["pose_3d"], test["index"], H, K)
+    err32, hyp32 = subset_mpjpe(module, *args, "fp32", chunk, False)
+    err16, hyp16 = subset_mpjpe(module, *args, "bf16", chunk, best)
+    fp32_eager = fp32_rows[False]["poses_per_s"]
+    return {"H": H, "K": K, "batch": len(x), "compile": best, "poses_per_s": rows[best]["poses_per_s"],
+            "poses_per_s_fp32": fp32_eager, "speedup": rows[best]["poses_per_s"] / fp32_eager,
+            "speedup_eager_vs_fp32_eager": rows[False]["poses_per_s"] / fp32_eager,
+            **({"speedup_compiled_vs_fp32_compiled": rows[True]["poses_per_s"] / fp32_rows[True]["poses_per_s"]}
+               if True in rows else {}),
+            "rows": [rows[c] for c in rows], "mflop_per_pose": rows[best]["mflop_per_pose"],
+            "gflops": rows[best]["gflops"], "mpjpe_fp32": err32, "mpjpe_bf16": err16, "delta_mm": err16 - err32,
             "mean_joint_shift_mm": float((hyp16 - hyp32).norm(dim=-1).mean()) * 1000.0, "test_poses": len(hyp32),
-            "weights": weights}
+            "poses": poses, "weights": weights}

@@ -28,8 +28,9 @@ def format_report(r: dict[str, Any]) -> str:
         return f"{label:<38}{rate:>11.4g}{mflop:>12.1f}{row['gflops']:>9.1f}{frac:>10.1%}{pub}"
 
     for s in r["sampling"]:
-        lines.append(line(f"sampling H={s['H']} K={s['K']} B={s['batch']} flip {s['precision']}", s, s["poses_per_s"],
-                          f"sampling_H{s['H']}_K{s['K']}"))
+        how = " compiled" if s.get("compile") else ""
+        lines.append(line(f"sampling H={s['H']} K={s['K']} B={s['batch']} flip {s['precision']}{how}", s,
+                          s["poses_per_s"], "" if how else f"sampling_H{s['H']}_K{s['K']}"))
     t, p, f = r["training"], r["predictor"], r["refiner"]
     lines += [line(f"training B={t['batch']} (samples/s)", t, t["samples_per_s"], "training"),
               line(f"refiner pass {f['name']} B={f['batch']}", f, f["poses_per_s"], "refiner_pass"),
@@ -46,11 +47,25 @@ def format_report(r: dict[str, Any]) -> str:
         lines.append(f"{'':<20}{s['H']:>4}{s['K']:>4}{s['poses_per_s']:>10.1f}{s['poses_x_HK_per_s']:>13.0f}{peak:>9}")
     if r["bf16"]:
         b = r["bf16"]
-        lines += ["", f"bf16 sampling H={b['H']} K={b['K']}: {b['poses_per_s']:.1f} poses/s ({b['speedup']:.2f}x "
-                  f"fp32); test MPJPE fp32 {b['mpjpe_fp32']:.3f} mm, bf16 {b['mpjpe_bf16']:.3f} mm, "
-                  f"delta {b['delta_mm']:+.3f} mm"]
+        lines += ["", f"bf16 sampling H={b['H']} K={b['K']}{' compiled' if b['compile'] else ''}: "
+                  f"{b['poses_per_s']:.1f} poses/s ({b['speedup']:.2f}x fp32 eager); MPJPE on {b['poses']}: "
+                  f"fp32 {b['mpjpe_fp32']:.3f} mm, bf16 {b['mpjpe_bf16']:.3f} mm, delta {b['delta_mm']:+.3f} mm"]
+    if r.get("eval"):
+        e = r["eval"]
+        lines.append(f"eval test loop H={e['H']} K={e['K']}: {e['poses_per_s']:.1f} poses/s over {e['poses']} poses "
+                     f"= {e['vs_sampling']:.2f} of the sampling row")
+    x = r.get("export") or {}
+    lines.append(f"export: {x['skipped']}" if "skipped" in x else
+                 f"export (ONNX, {x['runtime']}) H={x['H']} K={x['K']} B={x['batch']}: {x['poses_per_s']:.1f} poses/s, "
+                 f"eager {x['eager_poses_per_s']:.1f} ({x['speedup_vs_eager']:.2f}x), max |diff| "
+                 f"{x['max_abs_diff_mm']:.1e} mm")
+    if r.get("contended"):
+        c = r["contended"]
+        lines.append(f"beside a busy {c['busy_process_threads']}-thread process, H={c['H']} K={c['K']}: "
+                     + ", ".join(f"{k} ({c['threads'][k]} thr) {c[k + '_per_s']:.1f}/s" for k in c["threads"]))
     lines += ["", f"peak memory {r['peak_memory_mb']:.0f} MB", "targets: " + ", ".join(
-        f"{k} {v['achieved']:.3g} vs {v['target']:.3g} ({'met' if v['met'] else 'NOT met'})"
+        f"{k} {'n/a' if v['achieved'] is None else format(v['achieved'], '.3g')} vs {v['target']:.3g} "
+        f"({'not measured' if v['met'] is None else 'met' if v['met'] else 'NOT met'})"
         for k, v in r["targets"].items()), "", "top ops of one refiner pass:"]
     lines += [f"  {e['op']:<52}{e['self_ms']:>9.1f} ms{e['share']:>7.1%}{e['calls']:>6}" for e in r["refiner_profile"]]
     return "\n".join(lines)

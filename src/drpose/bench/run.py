@@ -10,7 +10,10 @@ from typing import Any
 
 import torch
 
-from drpose.bench.build import build_data, build_module, compose_config, trainer_settings
+from drpose.bench.build import REAL_DATA_LIMIT, build_data, build_module, compose_config, data_choice, trainer_settings
+from drpose.bench.contended_row import bench_contended
+from drpose.bench.eval_row import bench_eval
+from drpose.bench.export_row import bench_export
 from drpose.bench.flops import count_flops
 from drpose.bench.measure import (
     bench_bf16,
@@ -40,12 +43,22 @@ class Sizes:
     matmul_n: int
     data_limit: int | None  # rows per synthetic split
     min_time: float  # seconds of repeats per measurement after the warm-up
+    accuracy_poses: int  # test poses of the bf16 MPJPE check
+    eval_poses: int  # test poses of the eval row
+    export_batch: int  # poses of the export row
 
 
 FULL = Sizes(batch=512, scaling_batch=8, scaling_grid=((10, 10), (40, 10), (10, 40)), pass_batch=1024,
-             train_batch=512, matmul_n=2048, data_limit=None, min_time=3.0)
+             train_batch=512, matmul_n=2048, data_limit=None, min_time=3.0, accuracy_poses=512, eval_poses=512,
+             export_batch=64)
 QUICK = Sizes(batch=4, scaling_batch=1, scaling_grid=((2, 2), (8, 2), (2, 8)), pass_batch=64, train_batch=32,
-              matmul_n=256, data_limit=32, min_time=0.0)
+              matmul_n=256, data_limit=32, min_time=0.0, accuracy_poses=8, eval_poses=8, export_batch=2)
+
+
+def sampling_row(rows: list[dict[str, Any]], H: int, K: int, compile: bool) -> dict[str, Any] | None:
+    """The fp32 sampling row of (H, K), eager or compiled, if the run measured it."""
+    found = [r for r in rows if (r["H"], r["K"], r["precision"], r["compile"]) == (H, K, "fp32", compile)]
+    return found[0] if found else None
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
@@ -57,12 +70,14 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     memory = PeakMemory(device)
     load_before = os.getloadavg()
     mm = [matmul_gflops(dt, device, sizes.matmul_n, sizes.min_time) for dt in (torch.float32, torch.bfloat16)]
-    cfg = compose_config(args, {"batch_size": sizes.train_batch, "limit": sizes.data_limit})
+    data, data_overrides = data_choice(args)
+    limit = sizes.data_limit if data == "synthetic" else min(sizes.data_limit or REAL_DATA_LIMIT, REAL_DATA_LIMIT)
+    cfg = compose_config(args, data, {**data_overrides, "batch_size": sizes.train_batch, "limit": limit})
     module = build_module(args, cfg, device)
     args.chunk_rows = args.chunk_rows or int(module.test_sampler["chunk_rows"])
     dm = build_data(cfg)
-    test_2d = dm.dataset("test").tensors["pose_2d"].to(device)
-    take = lambda n: test_2d[torch.arange(n, device=device) % len(test_2d)]  # noqa: E731
+    test = {k: dm.dataset("test").tensors[k].to(device) for k in ("pose_2d", "pose_3d", "index")}
+    take = lambda n: test["pose_2d"][torch.arange(n, device=device) % len(test["pose_2d"])]  # noqa: E731
     result: dict[str, Any] = {"machine": {}}
 
     xp = take(sizes.pass_batch)
@@ -80,6 +95,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     sample = dict(chunk_rows=args.chunk_rows, device=device, min_time=sizes.min_time, memory=memory, flops_seen={})
     result["sampling"] = [bench_sampling(module, x, H, K, precision=args.precision, **sample)
                           for H, K in list(DEFAULT_GRID) + args.grid]
+    bH, bK = args.bf16_hk
+    compiled = [] if args.no_compile else [bench_sampling(module, x, bH, bK, precision="fp32", compile=True, **sample)]
+    result["sampling"] += compiled
     nH, nK = args.naive
     ids = torch.arange(len(x), device=device)
     pair = [sampling_fn(module, x, ids, nH, nK, "fp32", args.chunk_rows, naive=n) for n in (False, True)]
@@ -92,14 +110,31 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     result["scaling"] = [bench_sampling(module, xs, H, K, precision="fp32", **sample) for H, K in sizes.scaling_grid]
     for row in result["scaling"]:
         row["poses_x_HK_per_s"] = row["poses_per_s"] * row["H"] * row["K"]  # ~constant if cost is linear in H*K
+    fp32_rows = {False: sampling_row(result["sampling"], bH, bK, False)
+                 or bench_sampling(module, x, bH, bK, precision="fp32", **sample)}
+    if compiled:
+        fp32_rows[True] = compiled[0]
     result["bf16"] = None
     if not args.no_bf16 and mm[1] is not None:
-        bH, bK = args.bf16_hk
-        fp32 = [r for r in result["sampling"] if (r["H"], r["K"], r["precision"]) == (bH, bK, "fp32")]
-        fp32_rate = (fp32[0] if fp32 else bench_sampling(module, x, bH, bK, precision="fp32", **sample))["poses_per_s"]
-        weights = "checkpoint" if args.ckpt else (f"refiner trained {args.train_epochs} epoch(s) by the training "
-                                                 "measurement, on a random-weight predictor")
-        result["bf16"] = bench_bf16(module, dm, x, bH, bK, fp32_rate, weights, sample)
+        weights = str(args.ckpt) if args.ckpt else (f"refiner trained {args.train_epochs} epoch(s) by the training "
+                                                    "measurement, on a random-weight predictor")
+        rows = torch.linspace(0, len(test["pose_2d"]) - 1, min(sizes.accuracy_poses, len(test["pose_2d"]))).long()
+        subset = {k: v[rows.to(device)] for k, v in test.items()}
+        poses = f"{len(rows)} evenly spaced test poses of data={data}" + (
+            f" (keypoints={cfg.data.keypoints})" if "keypoints" in cfg.data else "")
+        result["bf16"] = bench_bf16(module, subset, x, bH, bK, fp32_rows, weights, poses, sample)
+    eval_cfg = compose_config(args, data, {**data_overrides, "batch_size": sizes.train_batch,
+                                           "limit": sizes.eval_poses})
+    result["eval"] = bench_eval(module, build_data(eval_cfg), bH, bK, device)
+    result["eval"]["vs_sampling"] = result["eval"]["poses_per_s"] / fp32_rows[False]["poses_per_s"]
+    timer = lambda fns, items: paired_rates(fns, items, device, sizes.min_time)  # noqa: E731
+    result["export"] = {"skipped": "--no-export"} if args.no_export else (
+        {"skipped": "the exported runner is CPU only (onnxruntime CPU provider)"} if device.type != "cpu" else
+        bench_export(module, take(sizes.export_batch), torch.arange(sizes.export_batch, device=device), bH, bK,
+                     timer, torch.get_num_threads()))
+    cH, cK = args.contended_hk
+    result["contended"] = {"H": cH, "K": cK, "batch": len(x), **bench_contended(
+        sampling_fn(module, x, ids, cH, cK, "fp32", args.chunk_rows), len(x), timer)}
     mm_end = [matmul_gflops(dt, device, sizes.matmul_n, sizes.min_time) for dt in (torch.float32, torch.bfloat16)]
     result["machine"] = {
         "device": device.type, "device_name": device_name(device), "threads": torch.get_num_threads(),
@@ -113,6 +148,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     result["peak_memory_mb"] = memory.run_max()
     result["settings"] = {"quick": args.quick, "min_time_s": sizes.min_time, "chunk_rows": args.chunk_rows,
                           "precision": args.precision, "weights": str(args.ckpt) if args.ckpt else "random init",
+                          "data": data, "data_limit": limit, "condition": module.condition,
                           "sampling": "2D -> predictor (flip TTA) -> H x K DDIM refinement (flip TTA), per pose"}
     add_comparisons(result)
     return result

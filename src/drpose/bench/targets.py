@@ -11,11 +11,18 @@ PUBLIC_CODE = {
     "sampling_H10_K10": (4.8, 512), "training": (250.0, 512), "refiner_pass": (1100.0, 1024),
     "predictor": (1150.0, 1024),
 }
-# The issue's targets: sampling H=10, K=10 at >= 3x the public code, the refiner at >= 35% of the fp32
-# matmul rate, refiner training at >= 750 samples/s.
-# "Refiner at 35%" is checked twice: one plain refiner pass, and the H=10, K=10 sampler in dense FLOPs.
-TARGETS = {"sampling_H10_K10": 3 * PUBLIC_CODE["sampling_H10_K10"][0], "refiner_fraction_of_fp32_matmul": 0.35,
-           "sampling_H10_K10_dense_fraction_of_fp32_matmul": 0.35, "training": 750.0}
+# Round 1: sampling H=10, K=10 at >= 3x the public code, the refiner at >= 35% of the fp32 matmul rate, refiner
+# training at >= 750 samples/s. "Refiner at 35%" is checked twice: one plain refiner pass, and the H=10, K=10
+# sampler in dense FLOPs. Round 2 (issue 14): H=10, K=10 fp32 at >= 50% of the matmul rate in FLOPs done (the
+# faster of eager and compiled), bf16 >= 2x the fp32 reference (eager) with |MPJPE change| <= 0.2 mm, training
+# >= 1,500 samples/s, eval.py's test loop within 1.3x of the sampler, the exported sampler equal to eager.
+# name -> (target, "min" if the achieved value must be at least the target, "max" if at most).
+TARGETS = {"sampling_H10_K10": (3 * PUBLIC_CODE["sampling_H10_K10"][0], "min"),
+           "refiner_fraction_of_fp32_matmul": (0.35, "min"),
+           "sampling_H10_K10_dense_fraction_of_fp32_matmul": (0.35, "min"), "training": (750.0, "min"),
+           "sampling_H10_K10_fraction_of_fp32_matmul": (0.5, "min"), "bf16_speedup": (2.0, "min"),
+           "bf16_abs_delta_mm": (0.2, "max"), "training_round2": (1500.0, "min"),
+           "eval_vs_sampling": (1 / 1.3, "min"), "export_max_abs_diff_mm": (1e-3, "max")}
 
 
 def add_comparisons(result: dict[str, Any]) -> None:
@@ -26,7 +33,8 @@ def add_comparisons(result: dict[str, Any]) -> None:
         row["fraction_of_fp32_matmul"] = row["gflops"] / fp32
     if result["bf16"] and bf16:
         result["bf16"]["fraction_of_bf16_matmul"] = result["bf16"]["gflops"] / bf16
-    ours = {f"sampling_H{r['H']}_K{r['K']}": r for r in result["sampling"] if r["precision"] == "fp32"}
+    ours = {f"sampling_H{r['H']}_K{r['K']}": r for r in result["sampling"]
+            if r["precision"] == "fp32" and not r.get("compile")}  # the public code's comparison: eager rows
     ours.update(training=result["training"], refiner_pass=result["refiner"], predictor=result["predictor"])
     rate = lambda row: row.get("poses_per_s", row.get("samples_per_s"))  # noqa: E731
     result["ratios_vs_public_code"] = {k: rate(ours[k]) / v for k, (v, batch) in PUBLIC_CODE.items()
@@ -39,8 +47,23 @@ def add_comparisons(result: dict[str, Any]) -> None:
         row["dense_fraction_of_fp32_matmul"] = row["poses_per_s"] * row["dense_mflop_per_pose"] / 1e3 / fp32
     naive = result["naive"]
     result["speedup_vs_naive"] = naive["batched_poses_per_s"] / naive["poses_per_s"]
+    h10k10 = [r for r in result["sampling"] if (r["H"], r["K"], r["precision"]) == (10, 10, "fp32")]
+    best = max(h10k10, key=lambda r: r["fraction_of_fp32_matmul"]) if h10k10 else None
+    bf16, export = result.get("bf16"), result.get("export") or {}
     achieved = {"sampling_H10_K10": rate(ours["sampling_H10_K10"]), "training": rate(ours["training"]),
                 "refiner_fraction_of_fp32_matmul": result["refiner"]["fraction_of_fp32_matmul"],
                 "sampling_H10_K10_dense_fraction_of_fp32_matmul":
-                    ours["sampling_H10_K10"]["dense_fraction_of_fp32_matmul"]}
-    result["targets"] = {k: {"target": v, "achieved": achieved[k], "met": achieved[k] >= v} for k, v in TARGETS.items()}
+                    ours["sampling_H10_K10"]["dense_fraction_of_fp32_matmul"],
+                "sampling_H10_K10_fraction_of_fp32_matmul": best and best["fraction_of_fp32_matmul"],
+                "bf16_speedup": bf16 and bf16["speedup"], "bf16_abs_delta_mm": bf16 and abs(bf16["delta_mm"]),
+                "training_round2": rate(ours["training"]),
+                "eval_vs_sampling": result["eval"]["vs_sampling"] if result.get("eval") else None,
+                "export_max_abs_diff_mm": export.get("max_abs_diff_mm")}
+    result["targets"] = {}
+    for k, (target, sense) in TARGETS.items():
+        got = achieved[k]
+        met = None if got is None else (got >= target if sense == "min" else got <= target)
+        result["targets"][k] = {"target": target, "achieved": got, "sense": sense, "met": met}
+    if best is not None:
+        result["targets"]["sampling_H10_K10_fraction_of_fp32_matmul"]["row"] = (
+            "compiled" if best.get("compile") else "eager")

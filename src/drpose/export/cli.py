@@ -12,6 +12,7 @@ import torch
 from omegaconf import DictConfig
 
 import drpose.config  # noqa: F401  (registers resolvers)
+from drpose.errors import UserError
 from drpose.eval import resolve_checkpoint
 from drpose.export.graphs import export_onnx
 from drpose.export.onnx_runner import META_FILE, OnnxSampler
@@ -48,6 +49,9 @@ def export(cfg: DictConfig) -> dict[str, Any]:
     module, stored = load_drpose(path)
     if module.refiner is None:
         raise ValueError(f"ckpt_path={path}: a predictor-only checkpoint; the exported sampler needs a refiner")
+    if module.condition != "flip_mean":
+        raise UserError(f"ckpt_path={path}: refiner.condition={module.condition}; the exported graphs condition on "
+                        "the flip-averaged pose (refiner.condition=flip_mean) only")
     folder = Path(cfg.out_dir or cfg.paths.output_dir)
     files = FORMATS[cfg.format](module.predictor.eval(), module.refiner.eval(), folder, opset=int(cfg.opset))
     meta = {"format": cfg.format, "checkpoint": str(path), "files": {k: Path(v).name for k, v in files.items()},

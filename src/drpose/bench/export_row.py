@@ -30,7 +30,11 @@ def bench_export(module: Any, x: torch.Tensor, ids: torch.Tensor, H: int, K: int
     """Poses/s of the exported sampler and of eager sampling (interleaved), and their largest difference.
 
     ``module`` is a DRPoseModule in eval mode on the CPU; ``timer(fns, items)`` returns each fn's items/s.
+    The exported graphs condition on the flip-averaged pose: other ``refiner.condition`` choices get a row
+    that says so instead of a figure.
     """
+    if module.condition != "flip_mean":
+        return {"skipped": f"refiner.condition={module.condition}: the exported graphs support flip_mean only"}
     import onnxruntime
 
     seed, eta = int(module.test_sampler["seed"]), float(module.test_sampler["eta"])
