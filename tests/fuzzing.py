@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import copy
 import os
+import re
 import traceback
 from collections.abc import Callable
 from pathlib import Path
@@ -200,26 +201,27 @@ def check_contract(load: Callable[[], Any], named: Path | list[Path], error: typ
         except error as err:
             if not any(str(p) in str(err) for p in files):
                 raise AssertionError(f"{type(err).__name__} names no file: {err}") from err
-            _record(f"rejected ({type(err).__name__})")
+            _record(f"rejected ({type(err).__name__})", str(err))
             return None
         check_loaded(out)
     except Exception as err:
         if PROFILE != "census":
             raise
-        _record(f"VIOLATION {_kind(err)}")
+        _record(f"VIOLATION {_kind(err)}", str(err))
         return None
     _record("loaded")
     return out
 
 
-def _record(outcome: str) -> None:
-    """A hypothesis event; with ``DRPOSE_FUZZ_TALLY=<file>`` also one line per example (exact counts)."""
+def _record(outcome: str, message: str = "") -> None:
+    """A hypothesis event; with ``DRPOSE_FUZZ_TALLY=<file>`` also one line per example (exact counts): test,
+    outcome, and the error's message (first 200 characters, on one line)."""
     event(outcome)
     tally = os.environ.get("DRPOSE_FUZZ_TALLY")
     if tally:
         test = os.environ.get("PYTEST_CURRENT_TEST", "?").split(" ")[0]
         with open(tally, "a") as f:
-            f.write(f"{test}\t{' '.join(outcome.split())}\n")
+            f.write(f"{test}\t{' '.join(outcome.split())}\t{' '.join(message.split())[:200]}\n")
 
 
 def _kind(err: BaseException) -> str:
@@ -228,7 +230,7 @@ def _kind(err: BaseException) -> str:
     frames = [f for f in traceback.extract_tb(cause.__traceback__) if "/drpose/" in f.filename]
     where = f"{Path(frames[-1].filename).name}:{frames[-1].name}" if frames else "the check"
     what = "unnamed " if cause is not err else ""
-    detail = f" ({str(err)[:60]})" if cause is err and not frames else ""
+    detail = f" ({re.sub(r'/[^:]*/', '', str(err))[:60]})" if cause is err and not frames else ""  # no temp path
     return f"{what}{type(cause).__module__}.{type(cause).__name__} at {where}{detail}"
 
 

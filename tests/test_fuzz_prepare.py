@@ -4,20 +4,25 @@ Profiles: tests/fuzzing.py."""
 
 from __future__ import annotations
 
+import signal
 import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
+from unittest import mock
 
 import numpy as np
 import pytest
 from hypothesis import assume, example, given
 from hypothesis import strategies as st
 
-from drpose.prepare.h36m import read_pose_cdf
+from drpose.prepare.h36m import CdfError, read_pose_cdf
 from drpose.prepare.mpi3dhp import read_annotations
 from fuzzing import assert_finite, check_contract, mutated, mutated_bytes
 
 h5py = pytest.importorskip("h5py")
 cdfwrite = pytest.importorskip("cdflib.cdfwrite")
+cdfread = pytest.importorskip("cdflib.cdfread")
 
 RNG = np.random.default_rng(2)
 FRAMES = 6
@@ -86,12 +91,102 @@ def files(draw, seed, to_bytes):
     return draw(mutated_bytes(raw)) if edit != "structure" else raw
 
 
+@st.composite
+def int_fields(draw, raw: bytes) -> bytes:
+    """``raw`` with 1..3 big-endian 4- or 8-byte integers (the counts, sizes and offsets of a CDF's records)
+    overwritten by boundary values: zero, negative, huge, about the file's size."""
+    out = bytearray(raw)
+    for _ in range(draw(st.integers(1, 3))):
+        width = draw(st.sampled_from([4, 8]))
+        at = draw(st.integers(0, max(len(out) - width, 0)))
+        value = draw(st.sampled_from([0, 1, -1, 2, 2**31 - 1, -(2**31), 2**28 + 2, 2**16, len(out), len(out) - 8,
+                                      len(out) + 1, 2 * len(out), 2_400_000]))
+        out[at:at + width] = value.to_bytes(width, "big", signed=True)
+    return bytes(out)
+
+
+@st.composite
+def cdf_files(draw):
+    """Mutated CDF files: structure and byte edits (``files``), or integer fields of a valid file set to
+    boundary values (a byte flip rarely lands on the one count that matters)."""
+    if draw(st.integers(0, 3)) == 0:
+        return draw(int_fields(cdf_bytes(CDF)))
+    return draw(files(CDF, cdf_bytes))
+
+
 def _check_3dhp(out) -> None:
     n = len(out["valid"])
     assert out["valid"].dtype == bool and out["valid"].shape == (n,)
     assert_finite("data_3d (valid frames)", out["data_3d"][out["valid"]], (None, 17, 3))
     assert_finite("data_2d (valid frames)", out["data_2d"][out["valid"]], (None, 17, 2))
     assert out["data_3d"].shape == (n, 17, 3) and out["data_2d"].shape == (n, 17, 2)
+
+
+# The most data a file of n bytes can hold: n bytes, or n x 1032 if it is gzip-compressed (deflate's largest
+# expansion ratio). cdflib allocates (and zero-fills) the whole declared variable before reading it.
+GZIP_MAX_RATIO = 1032
+
+
+@contextmanager
+def cdf_allocation_guard(path: Path) -> Iterator[list[int]]:
+    """While active, cdflib's variable assembly (``CDF._read_vvrs``, which allocates records x record size
+    bytes up front) is refused when asked for more than the file could hold even compressed; the sizes it was
+    asked for are listed in the yielded list. Nothing is allocated for a refused request."""
+    original = cdfread.CDF._read_vvrs
+    limit = GZIP_MAX_RATIO * path.stat().st_size
+
+    def guarded(self, vdr, vvr_offs, vvr_start, vvr_end, startrec, endrec):
+        try:
+            asked = cdfread.CDF._type_size(vdr.data_type, vdr.num_elements) * self._num_values(vdr) * (
+                endrec - startrec + 1)
+        except Exception:  # noqa: BLE001 - cdflib raises it again below
+            asked = 0
+        if asked > limit:
+            requests.append(asked)
+            raise MemoryError(f"allocation guard: {asked} bytes refused")
+        return original(self, vdr, vvr_offs, vvr_start, vvr_end, startrec, endrec)
+
+    requests: list[int] = []
+    with mock.patch.object(cdfread.CDF, "_read_vvrs", guarded):
+        yield requests
+
+
+SECONDS_PER_FILE = 10  # a few-kB file; a damaged count once made cdflib loop 2**28 times
+
+
+def read_pose_cdf_guarded(path: Path):
+    """``read_pose_cdf`` that fails (AssertionError, a contract violation) if it let cdflib allocate more
+    variable data than the file can hold, or ran longer than ``SECONDS_PER_FILE``, whatever it raised."""
+    stopped: list[bool] = []
+
+    def stop(signum, frame):
+        stopped.append(True)
+        raise TimeoutError("time guard")
+
+    previous = signal.signal(signal.SIGALRM, stop)
+    signal.setitimer(signal.ITIMER_REAL, SECONDS_PER_FILE)
+    with cdf_allocation_guard(path) as requests:
+        try:
+            return read_pose_cdf(path)
+        finally:
+            signal.setitimer(signal.ITIMER_REAL, 0)
+            signal.signal(signal.SIGALRM, previous)
+            if requests:
+                raise AssertionError(f"{path}: cdflib was asked to allocate {requests[0]:,} bytes of variable "
+                                     f"data from a {path.stat().st_size:,}-byte file")
+            if stopped:
+                raise AssertionError(f"{path}: still reading after {SECONDS_PER_FILE} s")
+
+
+def with_field(raw: bytes, offset: int, value: int) -> bytes:
+    """``raw`` (a CDF 3 file from ``cdf_bytes``) with the 4-byte field at ``offset`` bytes from the start of
+    the 'Pose' variable record (VDR) set to ``value`` (CDF internal format, section 2.10: +24 MaxRec, the
+    last record number; +340 zNumDims)."""
+    vdr = raw.index(b"Pose\x00") - 84  # the name field starts 84 bytes into the VDR
+    return raw[:vdr + offset] + value.to_bytes(4, "big", signed=True) + raw[vdr + offset + 4:]
+
+
+MAX_REC, Z_NUM_DIMS = 24, 340
 
 
 def _check_cdf(pose) -> None:
@@ -111,15 +206,17 @@ def test_3dhp_mat_reads_or_names_the_file(raw) -> None:
         check_contract(lambda: read_annotations(path), path, ValueError, _check_3dhp)
 
 
-@given(files(CDF, cdf_bytes))
+@given(cdf_files())
 @example(cdf_bytes({"Angles": CDF["Pose"]}))  # was KeyError
 @example(cdf_bytes({"Pose": np.full((1, FRAMES, 96), np.inf)}))  # non-finite
 @example(cdf_bytes(CDF)[:-200])  # truncated
+@example(with_field(cdf_bytes(CDF), MAX_REC, 2_400_000 - 1))  # 2.4 M records x 4,608 bytes: cdflib asked for 11 GB
+@example(with_field(cdf_bytes(CDF), Z_NUM_DIMS, 0x10000002))  # 2**28 + 2 dimensions: cdflib looped for minutes
 def test_h36m_cdf_reads_or_names_the_file(raw) -> None:
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / "Walking.cdf"
         path.write_bytes(raw)
-        check_contract(lambda: read_pose_cdf(path), path, ValueError, _check_cdf)
+        check_contract(lambda: read_pose_cdf_guarded(path), path, CdfError, _check_cdf)
 
 
 def test_unmutated_seeds_read() -> None:

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from drpose.prepare import cli
-from drpose.prepare.h36m import convert_3d, read_pose_cdf
+from drpose.prepare.h36m import CdfError, convert_3d, read_pose_cdf
 
 cdfwrite = pytest.importorskip("cdflib.cdfwrite")
 
@@ -17,13 +17,14 @@ cdfwrite = pytest.importorskip("cdflib.cdfwrite")
 KEPT = [0, 1, 2, 3, 6, 7, 8, 12, 13, 14, 15, 17, 18, 19, 25, 26, 27]
 
 
-def write_pose_cdf(path: Path, pose: np.ndarray, variable: str = "Pose") -> None:
-    """A CDF in the release's layout: one record of (N, 96) values, millimetres."""
+def write_pose_cdf(path: Path, pose: np.ndarray, variable: str = "Pose", compress: int = 6) -> None:
+    """A CDF in the release's layout: one record of (N, 96) values, millimetres (gzip level ``compress``,
+    cdfwrite's default 6; 0: stored as is)."""
     path.parent.mkdir(parents=True, exist_ok=True)
     cdf = cdfwrite.CDF(str(path), cdf_spec={"Majority": "Row_major"}, delete=True)
     cdf.write_globalattrs({})
     spec = {"Variable": variable, "Data_Type": cdfwrite.CDF.CDF_FLOAT, "Num_Elements": 1, "Rec_Vary": True,
-            "Dim_Sizes": list(pose.shape[1:])}
+            "Dim_Sizes": list(pose.shape[1:]), "Compress": compress}
     cdf.write_var(spec, var_attrs={}, var_data=pose.astype(np.float32))
     cdf.close()
 
@@ -114,3 +115,53 @@ def test_errors_name_file_and_expectation(source: Path, tmp_path: Path, capsys: 
     (tmp_path / "x.cdf").write_bytes(b"not a cdf file at all")
     with pytest.raises(ValueError, match=r"x.cdf: not a readable CDF file"):
         read_pose_cdf(tmp_path / "x.cdf")
+
+
+def patch_vdr_field(path: Path, offset: int, value: int) -> None:
+    """Set the 4-byte big-endian field ``offset`` bytes into the 'Pose' variable record (CDF 3 VDR: +24 MaxRec,
+    the last record number; +340 zNumDims; the name field starts at +84)."""
+    raw = bytearray(path.read_bytes())
+    vdr = raw.index(b"Pose\x00") - 84
+    raw[vdr + offset:vdr + offset + 4] = value.to_bytes(4, "big", signed=True)
+    path.write_bytes(bytes(raw))
+
+
+@pytest.mark.parametrize("compress", [0, 6])
+def test_declared_size_beyond_the_file_is_refused_before_cdflib_allocates(
+        tmp_path: Path, compress: int, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture) -> None:
+    import cdflib
+
+    path = tmp_path / "Walking.cdf"
+    write_pose_cdf(path, pose_for(3, 0), compress=compress)
+    np.testing.assert_allclose(read_pose_cdf(path), pose_for(3, 0).reshape(3, 32, 3) / 1000, atol=1e-6)
+    patch_vdr_field(path, 24, 2_400_000 - 1)  # 2.4 M records of 3 x 96 float32 = 1,152 bytes: 2.76 GB declared
+    size = path.stat().st_size
+    capacity = size * (1032 if compress else 1)  # gzip inflates at most 1032-fold
+
+    def no_read(*args, **kwargs):
+        raise AssertionError("varget called: cdflib would allocate the declared size")
+
+    monkeypatch.setattr(cdflib.CDF, "varget", no_read)
+    with pytest.raises(CdfError) as err:
+        read_pose_cdf(path)
+    message = str(err.value)
+    assert "\n" not in message and message.startswith(f"{path}: variable 'Pose' declares 2,400,000 records of 1,152 "
+                                                      "bytes (shape [3, 96], CDF_FLOAT), 2,764,800,000 bytes in all")
+    assert f"more than the file can hold ({capacity:,} bytes" in message and "expected (1, N, 96)" in message
+    folder = tmp_path / "src" / "S1" / "MyPoseFeatures" / "D3_Positions"  # the command: one error line, exit 2
+    folder.mkdir(parents=True)
+    (folder / "Walking.cdf").write_bytes(path.read_bytes())
+    argv = ["h36m", "--source", str(tmp_path / "src"), "--output", str(tmp_path / "o"), "--subjects", "S1"]
+    assert cli.main(argv) == 2
+    errors = [line for line in capsys.readouterr().err.splitlines() if line.startswith("error:")]
+    assert len(errors) == 1 and errors[0].startswith(f"error: {folder / 'Walking.cdf'}: variable 'Pose' declares "
+                                                     "2,400,000 records")
+
+
+def test_damaged_dimension_count_is_refused_without_looping(tmp_path: Path) -> None:
+    path = tmp_path / "Walking.cdf"
+    write_pose_cdf(path, pose_for(3, 0))
+    patch_vdr_field(path, 340, 2**28 + 2)  # it has 2 (N, 96); cdflib appends a size per declared dimension (minutes)
+    with pytest.raises(CdfError, match=rf"{path}: not a readable CDF file \(ValueError: zVariable record at byte \d+ "
+                                       r"declares 268435458 dimensions, it has room for 2\)"):
+        read_pose_cdf(path)
