@@ -75,6 +75,17 @@ def _check(arrays) -> None:
 @example((npz_bytes(DOC_3D), npz_bytes({**DOC_2D, "metadata": {"keypoints_symmetry": [[4, "x"], [1]]}})))
 @example((npz_bytes({"positions_3d": {**DOC_3D["positions_3d"], 7: {}}}), npz_bytes(DOC_2D)))  # int subject
 @example((npz_bytes(DOC_3D), npz_bytes({**DOC_2D, "metadata": {"keypoints_symmetry": np.arange(3)}})))  # array
+# 74cf177: a keypoints_symmetry of arrays was compared elementwise (bare ValueError: truth value ambiguous,
+# operands could not be broadcast), and a ragged pose sequence failed in np.asarray (inhomogeneous shape)
+@example((npz_bytes(DOC_3D), npz_bytes({**DOC_2D, "metadata": {**DOC_2D["metadata"], "keypoints_symmetry": [
+    np.array(list("abcdef")), np.array(list("abcdef"))]}})))
+@example((npz_bytes(DOC_3D), npz_bytes({**DOC_2D, "metadata": {**DOC_2D["metadata"], "keypoints_symmetry": [
+    np.reshape(side, (3, 2)) for side in DOC_2D["metadata"]["keypoints_symmetry"]]}})))
+@example((npz_bytes({"positions_3d": {**DOC_3D["positions_3d"], "S9": {"Walking": [np.zeros((17, 3)),
+                                                                                  np.zeros((16, 3))]}}}),
+          npz_bytes(DOC_2D)))
+@example((npz_bytes(DOC_3D), npz_bytes({**DOC_2D, "positions_2d": {**DOC_2D["positions_2d"], "S9": {
+    "Walking": [np.zeros((4, 17, 2))] * 3 + [[np.zeros((17, 2)), np.zeros((16, 2))]]}}})))
 def test_videopose_pairs_read_or_name_the_file(pair) -> None:
     with tempfile.TemporaryDirectory() as folder:
         f3, f2 = Path(folder) / "data_3d.npz", Path(folder) / "data_2d.npz"
