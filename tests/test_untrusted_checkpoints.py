@@ -14,7 +14,7 @@ import torch
 
 from conftest import REPO, TINY, compose
 from drpose.runner import load_drpose, to_dict
-from drpose.trust import UntrustedCheckpoint, check_targets, is_drpose_object
+from drpose.trust import UntrustedCheckpoint, calls_resolver, check_targets, is_drpose_object
 
 SMALL = [*TINY, "predictor=mlp", "predictor.hidden=16", "predictor.stages=1", "refiner=sgct", "refiner.dim=8",
          "refiner.num_layers=1", "refiner.num_heads=2"]
@@ -105,3 +105,40 @@ def test_loading_never_unpickles_code(tmp_path, ckpt) -> None:
     with pytest.raises(ValueError, match=rf"cannot read checkpoint {path} safely \(weights_only=True\)"):
         load_drpose(path)
     assert not marker.exists()
+
+
+@pytest.mark.parametrize("where, value", [
+    ("data.subjects", ["S1", "${oc.env:DRPOSE_TRUST_TEST_SECRET}"]),  # would read the environment when built
+    ("predictor.hidden", "${oc.decode:'16'}"),
+    ("data.root", "${data.${oc.env:HOME}}"),  # a resolver nested in a reference
+    ("trainer.default_root_dir", "${drpose_root:}"),  # run sections too: a resolved config has none
+])
+def test_resolver_interpolations_are_refused_before_building(tmp_path, ckpt, where, value) -> None:
+    crafted = copy.deepcopy(ckpt)
+    section, key = where.split(".")
+    crafted["cfg"][section][key] = value
+    path = tmp_path / "interp.ckpt"
+    torch.save(crafted, path)
+    with pytest.raises(UntrustedCheckpoint) as err:
+        load_drpose(path)
+    message = str(err.value)
+    located = f"cfg.{where}" if isinstance(value, str) else f"cfg.{where}[1]"
+    assert "\n" not in message and str(path) in message and f"refusing {located} = " in message
+    assert "resolvers" in message
+
+
+def test_lightning_hyper_parameters_interpolations_are_checked_too(tmp_path, ckpt) -> None:
+    cfg = copy.deepcopy(ckpt["cfg"])
+    cfg["data"]["batch_size"] = "${oc.env:USER}"
+    lightning = {"hyper_parameters": {"cfg": cfg, "kind": "drpose"}, "state_dict": ckpt["state_dict"]}
+    with pytest.raises(UntrustedCheckpoint,
+                       match=r"refusing hyper_parameters\.cfg\.data\.batch_size = '\$\{oc\.env:USER\}'"):
+        check_targets(lightning, tmp_path / "last.ckpt")
+
+
+def test_plain_references_pass(tmp_path, ckpt) -> None:
+    """``${a.b}`` copies a stored value and calls nothing: allowed (stored configs are resolved, so rare)."""
+    crafted = copy.deepcopy(ckpt)
+    crafted["cfg"]["data"]["note"] = "batch ${data.batch_size} of ${..name} ${data.subjects[0]}"
+    check_targets(crafted, tmp_path / "plain.ckpt")
+    assert not calls_resolver("${data.batch_size}") and calls_resolver("${oc.env:HOME}")
