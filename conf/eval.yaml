@@ -12,6 +12,9 @@ defaults:
 
 task_name: eval
 seed: 1
+# torch threads: auto = the free cores (drpose.threads; OMP_NUM_THREADS wins) or a number; pin it for
+# bit-identical reruns (float sums depend on the thread count)
+threads: auto
 ckpt_path: ???
 
 eval:

@@ -16,6 +16,9 @@ defaults:
 
 task_name: train
 seed: 1
+# torch threads: auto = the free cores (drpose.threads; OMP_NUM_THREADS wins) or a number; pin it for
+# bit-identical reruns (float sums depend on the thread count)
+threads: auto
 # Resume: "last" (the newest run of this task with a last.ckpt), a run folder, or a last.ckpt path.
 ckpt_path: null
 

@@ -12,6 +12,9 @@ REPO = Path(__file__).resolve().parents[1]
 CONF = REPO / "conf"
 
 torch.set_num_threads(max(1, min(2, torch.get_num_threads())))
+# Entry points run as subprocesses keep this count (their threads=auto leaves OMP_NUM_THREADS alone), so
+# runs compared with each other never differ by a load-dependent thread count.
+os.environ.setdefault("OMP_NUM_THREADS", str(torch.get_num_threads()))
 
 
 def shared_dir() -> Path:

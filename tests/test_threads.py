@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pytest
 import torch
 
 from drpose.threads import apply_thread_default, available_cores, busy_cores, default_threads
@@ -36,5 +37,21 @@ def test_apply_sets_torch_threads(monkeypatch):
     monkeypatch.setattr("drpose.threads.busy_cores", lambda: 0.0)
     try:
         assert apply_thread_default() == available_cores() == torch.get_num_threads()
+    finally:
+        torch.set_num_threads(before)
+
+
+def test_configure_threads_takes_auto_or_a_count(monkeypatch):
+    from drpose.errors import UserError
+    from drpose.threads import configure_threads
+
+    before = torch.get_num_threads()
+    try:
+        assert configure_threads(1) == 1 == torch.get_num_threads()
+        monkeypatch.setenv("OMP_NUM_THREADS", "1")
+        assert configure_threads("auto") == 1  # the user's OMP_NUM_THREADS is left as it is
+        for bad in (0, -2, "many", 1.5, True):
+            with pytest.raises(UserError, match=r"threads=.*expected auto or a number of threads >= 1"):
+                configure_threads(bad)
     finally:
         torch.set_num_threads(before)

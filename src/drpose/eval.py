@@ -16,6 +16,7 @@ from drpose.config_checks import check_data_files
 from drpose.errors import UserError, reports_override_errors, reports_user_errors
 from drpose.locations import conf_dir
 from drpose.runner import load_drpose, run_test
+from drpose.threads import configure_threads
 
 FROM_CKPT = "_from_ckpt_"
 
@@ -62,6 +63,7 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
 @hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="eval")
 @reports_user_errors
 def main(cfg: DictConfig) -> float | None:
+    configure_threads(cfg.get("threads", "auto"))  # before any torch work (drpose.threads)
     return objective(evaluate(cfg))
 
 

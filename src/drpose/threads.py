@@ -4,6 +4,9 @@ OpenMP threads spin-wait at every barrier: a thread whose core another process h
 so oversubscribing a busy machine costs several times more than it gains. The default here is the cores
 this process may run on (CPU affinity), less those other processes keep busy (the larger of the 1-minute
 load average and the runnable tasks now), at least one. ``OMP_NUM_THREADS`` set by the user always wins.
+``train.py``, ``eval.py`` and ``predict.py`` apply their ``threads`` setting (default ``auto``) first thing.
+A float sum's rounding depends on the thread count, so bit-identical reruns need a pinned count
+(``threads=2`` or ``OMP_NUM_THREADS=2``, as ``scripts/reproduce_cmu.sh`` does); results.json records it.
 """
 
 from __future__ import annotations
@@ -14,6 +17,8 @@ import time
 from pathlib import Path
 
 import torch
+
+from drpose.errors import UserError
 
 
 def available_cores() -> int:
@@ -50,3 +55,13 @@ def apply_thread_default() -> int:
     threads = default_threads()
     torch.set_num_threads(threads)
     return threads
+
+
+def configure_threads(setting: int | str) -> int:
+    """Apply an entry point's ``threads`` setting: ``auto`` (:func:`apply_thread_default`) or a count >= 1."""
+    if setting == "auto":
+        return apply_thread_default()
+    if isinstance(setting, bool) or not isinstance(setting, int) or setting < 1:
+        raise UserError(f"threads={setting!r}: expected auto or a number of threads >= 1")
+    torch.set_num_threads(setting)
+    return setting

@@ -27,6 +27,7 @@ from drpose.loading import load_drpose
 from drpose.locations import conf_dir
 from drpose.runner import run_test, to_dict
 from drpose.selection import read_selection, stage_selection
+from drpose.threads import configure_threads
 from drpose.trainers import build_loggers, build_trainer
 
 log = logging.getLogger("drpose")
@@ -159,6 +160,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
 @hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="train")
 @reports_user_errors
 def main(cfg: DictConfig) -> float | None:
+    configure_threads(cfg.get("threads", "auto"))  # before any torch work (drpose.threads)
     return objective(train(cfg))
 
 
