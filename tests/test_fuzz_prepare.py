@@ -163,14 +163,17 @@ def read_pose_cdf_guarded(path: Path):
         stopped.append(True)
         raise TimeoutError("time guard")
 
-    previous = signal.signal(signal.SIGALRM, stop)
-    signal.setitimer(signal.ITIMER_REAL, SECONDS_PER_FILE)
+    timed = signal.getitimer(signal.ITIMER_REAL)[0] == 0  # leave an alarm someone else set (pytest-timeout) alone
+    if timed:
+        previous = signal.signal(signal.SIGALRM, stop)
+        signal.setitimer(signal.ITIMER_REAL, SECONDS_PER_FILE)
     with cdf_allocation_guard(path) as requests:
         try:
             return read_pose_cdf(path)
         finally:
-            signal.setitimer(signal.ITIMER_REAL, 0)
-            signal.signal(signal.SIGALRM, previous)
+            if timed:
+                signal.setitimer(signal.ITIMER_REAL, 0)
+                signal.signal(signal.SIGALRM, previous)
             if requests:
                 raise AssertionError(f"{path}: cdflib was asked to allocate {requests[0]:,} bytes of variable "
                                      f"data from a {path.stat().st_size:,}-byte file")
