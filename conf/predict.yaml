@@ -11,12 +11,16 @@ ckpt_path: ???
 input: ???
 # Written into the run folder unless an absolute path is given.
 output: prediction.npz
-layout: auto          # keypoint files: auto | coco17 | h36m17 (see docs/keypoints.md)
+layout: auto          # keypoint files: auto | coco17 | h36m17 | blazepose33 (see docs/keypoints.md)
 width: null           # keypoint files: image size in pixels, when the file does not say
 height: null
-# Photos and videos: BlazePose finds one person per frame (docs/keypoints.md, "Photos and videos"). To
-# choose among several, give a pixel box [x0, y0, x1, y1] around them: the detector only looks inside it.
+# Photos and videos: one person per frame, the largest found, followed through a video (docs/keypoints.md,
+# "Which person"). To choose among several, give a pixel box [x0, y0, x1, y1] around them: the search
+# only looks inside it (a video's person is then followed wherever they go).
 person_box: null
+# What the lifter sees: `person` = a virtual crop around a person smaller than in its training images (about
+# a third of the width), `image` = always the whole image (docs/keypoints.md, "Small people").
+framing: person
 detector:
   python: null        # the detector environment's python; null = .venv-detector/bin/python (make install-detector)
 overlay: true         # photos and videos: the frame with its 2D keypoints beside the 3D pose (PNG / MP4)

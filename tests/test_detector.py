@@ -91,6 +91,35 @@ def test_video_one_entry_per_frame_and_the_frame_rate():
     assert det.detected.mean() > 0.5
 
 
+def vtest_clip(tmp_path: Path, frames: int) -> Path:
+    """The first ``frames`` frames of vtest.avi (pedestrians 60-100 px tall in 768 x 576) as an MP4."""
+    images = [f for _, f in zip(range(frames), read_frames(MEDIA / "vtest.avi"))]
+    clip = tmp_path / "clip.mp4"
+    writer = VideoWriter(clip, images[0].shape[1], images[0].shape[0], fps=10.0)
+    for f in images:
+        writer.write(f)
+    writer.close()
+    return clip
+
+
+def test_video_follows_one_small_pedestrian(tmp_path):
+    """BlazePose on the whole 768 px frame finds none of vtest's pedestrians in its first 166 frames (mediapipe's
+    own tracking, before the Follower); its tiles find them, and the follow crop keeps the same one."""
+    det = detect(vtest_clip(tmp_path, 20), progress=False)
+    assert det.detected.all()
+    lm = det.landmarks
+    top_left, bottom_right = lm.min(axis=1), lm.max(axis=1)  # (N, 2)
+    size = (bottom_right - top_left).max(axis=1)
+    hips = np.array([midpoint(frame, "left_hip", "right_hip") for frame in lm])  # (N, 2)
+    assert (size < 120).all()  # a small person, in every frame
+    step = np.linalg.norm(np.diff(hips, axis=0), axis=1)
+    # a walker moves ~10 px a frame at 10 frames/s (BlazePose's hips jitter by a few); the nearest other
+    # pedestrian is over 150 px away: a switch would be a step of 2 person sizes
+    assert (step < 0.4 * size[1:]).all(), step
+    for frame in lm:
+        assert_upright_person(frame, (768, 576))
+
+
 def test_unreadable_inputs_are_user_errors(tmp_path):
     fake = tmp_path / "clip.avi"
     fake.write_text("no video in here")
@@ -134,16 +163,15 @@ def test_predict_on_a_photo(tmp_path, tiny_refiner_ckpt):
 
 @pytest.mark.slow  # trains a tiny model and runs predict.py end to end
 def test_predict_on_a_video(tmp_path, tiny_refiner_ckpt):
-    frames = [f for _, f in zip(range(12), read_frames(MEDIA / "vtest.avi"))]
-    clip = tmp_path / "clip.mp4"
-    writer = VideoWriter(clip, frames[0].shape[1], frames[0].shape[0], fps=10.0)
-    for f in frames:
-        writer.write(f)
-    writer.close()
+    clip = vtest_clip(tmp_path, 12)
+    frames = list(read_frames(clip))
     proc, run = predict_cli(tmp_path, tiny_refiner_ckpt, clip)
     with np.load(run / "prediction.npz", allow_pickle=False) as out:
         assert len(out["pose_3d"]) == len(out["valid"]) == len(out["detected"]) == 12  # none dropped
         assert float(out["fps"]) == pytest.approx(10.0) and out["frame_ids"].tolist() == [str(i) for i in range(12)]
         assert not out["valid"][~out["detected"]].any()  # a frame without a person is flagged
+        # the pedestrians span ~0.1 of the width: lifted from a virtual crop where they span 0.35 (framing=person)
+        found = out["detected"]
+        assert found.any() and (out["crop_size"][found, 0] < 0.5 * 768).all()
     rendered = list(read_frames(run / "prediction_overlay.mp4"))  # decoded back by OpenCV
     assert len(rendered) == 12 and rendered[0].shape[1] > frames[0].shape[1]

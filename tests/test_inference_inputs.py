@@ -214,7 +214,7 @@ def test_error_wrong_joint_count(tmp_path) -> None:
 
 def test_error_unknown_layout_names(tmp_path) -> None:
     np.save(tmp_path / "kp.npy", np.zeros((1, 17, 2)))
-    with pytest.raises(ValueError, match=r"unknown layout 'openpose'; expected one of \('auto', 'coco17', 'h36m17'\)"):
+    with pytest.raises(ValueError, match=r"unknown layout 'openpose'; expected one of \('auto', 'coco17', 'h36m17', 'blazepose33'\)"):
         load_keypoints(tmp_path / "kp.npy", layout="openpose")
     path = write_json(tmp_path, {"width": 9, "height": 9, "layout": "body25", "keypoints": [H36M_EXPECTED.tolist()]})
     with pytest.raises(ValueError, match=r"unknown 'layout' entry 'body25'"):
@@ -348,3 +348,143 @@ def test_normalize_for_model() -> None:
         normalize_for_model(np.zeros((17, 3)), 10, 10)
     with pytest.raises(ValueError, match="height must be a positive number, found 0"):
         normalize_for_model(np.zeros((17, 2)), 10, 0)
+
+
+# ----------------------------------------------------------------------------- BlazePose-33 keypoint files
+
+# MediaPipe Pose's landmark index of each COCO-17 point, written out from MediaPipe's documentation (pose
+# landmark model: 0 nose, 2 left eye, 5 right eye, 7/8 ears, 11/12 shoulders, 13/14 elbows, 15/16 wrists,
+# 23/24 hips, 25/26 knees, 27/28 ankles), not taken from drpose.
+BLAZEPOSE_INDEX = {
+    "nose": 0, "left_eye": 2, "right_eye": 5, "left_ear": 7, "right_ear": 8, "left_shoulder": 11,
+    "right_shoulder": 12, "left_elbow": 13, "right_elbow": 14, "left_wrist": 15, "right_wrist": 16,
+    "left_hip": 23, "right_hip": 24, "left_knee": 25, "right_knee": 26, "left_ankle": 27, "right_ankle": 28,
+}
+
+
+def blazepose_person() -> np.ndarray:
+    """(33, 3) x, y, visibility: the COCO person at MediaPipe's indices, the other 16 landmarks far off."""
+    lm = np.zeros((33, 3))
+    lm[:, :2] = (900.0, 900.0)  # eye corners, mouth, hands, heels, toes: must not reach any H36M joint
+    lm[:, 2] = 0.99
+    for i, name in enumerate(COCO17_NAMES):
+        lm[BLAZEPOSE_INDEX[name], :2] = COCO_PERSON[name]
+        lm[BLAZEPOSE_INDEX[name], 2] = COCO_CONF[i]
+    return lm
+
+
+def test_blazepose33_file_maps_to_the_hand_derived_h36m_pose(tmp_path) -> None:
+    path = tmp_path / "blazepose.npz"
+    np.savez(path, keypoints=np.stack([blazepose_person()] * 2), width=1000, height=1000)  # no layout entry
+    kp = load_keypoints(path)  # 33 joints: BlazePose-33 without being told
+    assert kp.source_layout == "blazepose33" and kp.xy.shape == (2, 17, 2)
+    np.testing.assert_allclose(kp.xy[1], H36M_EXPECTED, atol=1e-12)
+    c = dict(zip(COCO17_NAMES, COCO_CONF))  # visibility as confidence, min over a derived joint's sources
+    assert kp.conf[0, 3] == pytest.approx(c["right_ankle"])  # RFoot: the ankle, not the heel or toe
+    assert kp.conf[0, 8] == pytest.approx(min(c["left_shoulder"], c["right_shoulder"]))  # Thorax
+    assert kp.conf[0, 10] == pytest.approx(min(c["left_eye"], c["right_eye"], c["left_shoulder"], c["right_shoulder"]))
+    json_path = tmp_path / "blazepose.json"  # the keypoint-dict JSON with a layout entry, same result
+    json_path.write_text(json.dumps({"width": 1000, "height": 1000, "layout": "blazepose33",
+                                     "keypoints": [blazepose_person().tolist()]}))
+    np.testing.assert_allclose(load_keypoints(json_path).xy[0], H36M_EXPECTED, atol=1e-12)
+
+
+def test_blazepose33_file_mistakes(tmp_path) -> None:
+    person = blazepose_person()
+    seventeen = tmp_path / "seventeen.npz"
+    np.savez(seventeen, keypoints=np.zeros((1, 17, 3)), width=640, height=480)
+    with pytest.raises(ValueError, match=r"17 joints per frame, but layout 'blazepose33' has 33"):
+        load_keypoints(seventeen, layout="blazepose33")
+    thirty_three = tmp_path / "thirty_three.npz"
+    np.savez(thirty_three, keypoints=person[None], layout="coco17", width=1000, height=1000)
+    with pytest.raises(ValueError, match=r"33 joints per frame, but layout 'coco17' has 17.*blazepose33"):
+        load_keypoints(thirty_three)
+    normalised = tmp_path / "normalised.npz"  # MediaPipe's landmark.x / .y: fractions of the image
+    np.savez(normalised, keypoints=np.concatenate([person[:, :2] / 1000.0, person[:, 2:]], axis=1)[None],
+             width=1000, height=1000)
+    with pytest.raises(ValueError, match=r"normalised landmarks; store pixels \(x \* width, y \* height\)"):
+        load_keypoints(normalised)
+    missing_hip = person.copy()
+    missing_hip[23] = (np.nan, np.nan, 0.0)  # left hip not found: Hip, LHip and Spine are missing
+    path = tmp_path / "missing.npz"
+    np.savez(path, keypoints=missing_hip[None], width=1000, height=1000)
+    kp = load_keypoints(path)
+    assert np.flatnonzero(kp.conf[0] == 0).tolist() == [0, 4, 7]
+
+
+# ----------------------------------------------------------------------------- detector frames, framing
+
+
+def test_fill_absent_frames_keeps_the_detectors_own_hidden_joints() -> None:
+    from drpose.inference.missing import fill_absent_frames
+
+    kp = np.stack([H36M_EXPECTED, np.full((17, 2), np.nan), H36M_EXPECTED + 10.0])  # frame 1: nobody found
+    conf = np.full((3, 17), 0.9)
+    conf[1] = 0.0
+    conf[0, 5] = 0.1  # a hidden left knee: BlazePose still placed it
+    out = fill_absent_frames(kp, conf, present=np.array([True, False, True]), threshold=0.3)
+    np.testing.assert_allclose(out.xy[0], H36M_EXPECTED)  # kept, not interpolated from frame 2
+    np.testing.assert_allclose(out.xy[1], H36M_EXPECTED + 5.0)  # halfway between its neighbours
+    assert out.missing[0].tolist() == [j == 5 for j in range(17)] and out.missing[1].all()
+    assert out.valid.tolist() == [True, False, True]
+
+
+def test_framing_crops_around_a_small_person() -> None:
+    from drpose.inference.framing import person_framing
+
+    person = np.zeros((17, 2))
+    person[:, 0] = np.linspace(300, 320, 17)
+    person[:, 1] = np.linspace(200, 270, 17)  # 70 px tall in a 700 x 500 image: 0.10 of the width
+    fr = person_framing(person[None], np.array([[700, 500]]))
+    # width 70 / 0.35 = 200, height 200 * 500 / 700, centred on the box centre (310, 235)
+    np.testing.assert_allclose(fr.size[0], (200.0, 200.0 * 500 / 700))
+    np.testing.assert_allclose(fr.origin[0], (310 - 100, 235 - 100 * 500 / 700))
+    assert fr.zoom[0] == pytest.approx(3.5)
+    probe = np.zeros((1, 17, 2))
+    probe[0, 0], probe[0, 1], probe[0, 2] = (310, 235), (410, 235), (210, 235 - 100 * 500 / 700)
+    x = fr.to_model(probe)[0]
+    np.testing.assert_allclose(x[:3], [(0, 0), (1, 0), (-1, -500 / 700)], atol=1e-6)  # centre, right edge, corner
+
+
+def test_framing_keeps_the_whole_image_for_a_large_person() -> None:
+    from drpose.inference.framing import person_framing, whole_images
+
+    kp = H36M_EXPECTED[None] * [1.0, 1.0]  # 90 x 405 px: 0.63 of a 640 px width, more than the training 0.35
+    fr = person_framing(kp, np.array([[640, 480]]))
+    np.testing.assert_array_equal(fr.origin, [[0, 0]])
+    np.testing.assert_array_equal(fr.size, [[640, 480]])
+    np.testing.assert_allclose(fr.to_model(kp), normalize_for_model(kp, 640, 480), atol=1e-6)
+    np.testing.assert_allclose(whole_images(np.array([[640, 480]])).to_model(kp), normalize_for_model(kp, 640, 480),
+                               atol=1e-6)
+
+
+def test_framing_is_only_a_crop_the_root_stays_that_of_the_real_camera() -> None:
+    import torch
+
+    from drpose.inference import Intrinsics
+    from drpose.inference.framing import person_framing, whole_images
+    from drpose.inference.root import estimate_root
+
+    rng = np.random.default_rng(3)
+    rel = rng.uniform(-0.4, 0.4, (17, 3))
+    rel[:, 1] *= 2.5  # a tall body
+    rel -= rel[0]
+    t = np.array([1.5, 0.4, 18.0])  # 18 m away: about 70 px tall in this camera
+    f, c, size = 805.0, np.array([350.0, 250.0]), np.array([[700, 500]])
+    cam = rel + t
+    px = f * cam[:, :2] / cam[:, 2:3] + c  # pinhole projection (pixels)
+    intr = Intrinsics((f, f), (float(c[0]), float(c[1])))
+    crop = person_framing(px[None], size)
+    assert crop.zoom[0] > 2  # the person is small: a real crop
+    for fr in (whole_images(size), crop):
+        x = torch.as_tensor(fr.to_model(px[None]), dtype=torch.float64)
+        camera = torch.as_tensor(fr.camera_vector(0, intr)[None], dtype=torch.float64)
+        root = estimate_root(torch.as_tensor(rel[None]), x, camera)[0].numpy()
+        np.testing.assert_allclose(root, t, rtol=1e-5)
+
+
+def test_running_median_of_the_person_size() -> None:
+    from drpose.inference.framing import running_median
+
+    np.testing.assert_allclose(running_median(np.array([1.0, 100.0, 3.0, 4.0, 5.0]), 3), [50.5, 3, 4, 4, 4.5])
+    np.testing.assert_array_equal(running_median(np.array([1.0, 100.0]), 1), [1.0, 100.0])

@@ -10,8 +10,10 @@ entry per input frame: ``pose_3d`` (N, 17, 3) the refined pose, ``initial`` (N, 
 (N, 17) from the missing-keypoint policy (docs/keypoints.md): invalid frames (no person found, too many
 missing joints) are still predicted, but flagged. ``keypoints_2d`` (N, 17, 2) pixels and ``scores`` (N, 17)
 are the 2D input in H36M-17 order before filling, ``image_size`` (N, 2) width and height, ``fps`` () the
-video's frame rate (NaN when the input has none), ``input_kind`` () image | folder | video | keypoints. Detector input adds ``detected`` (N,) and BlazePose's own
-``landmarks_33`` (N, 33, 2) and ``scores_33`` (N, 33).
+video's frame rate (NaN when the input has none), ``input_kind`` () image | folder | video | keypoints,
+``crop_origin`` (N, 2) and ``crop_size`` (N, 2) the virtual image the lifter saw, in pixels (the whole image,
+or a crop around a small person: :mod:`drpose.inference.framing`). Detector input adds ``detected`` (N,)
+and BlazePose's own ``landmarks_33`` (N, 33, 2) and ``scores_33`` (N, 33).
 """
 
 from __future__ import annotations
@@ -31,12 +33,14 @@ from omegaconf import DictConfig, OmegaConf
 import drpose.config  # noqa: F401  (registers resolvers)
 from drpose.calibrate import joint_uncertainty
 from drpose.diffusion.reduction import aggregate_jpma, average
-from drpose.errors import UserError, reports_user_errors
+from drpose.errors import UserError, reports_override_errors, reports_user_errors
 from drpose.eval import resolve_checkpoint
 from drpose.geometry.skeleton import JOINT_NAMES
-from drpose.inference import Intrinsics, fill_missing, load_keypoints, normalize_for_model
+from drpose.inference import Intrinsics, fill_missing, load_keypoints
 from drpose.inference.blazepose import blazepose33_to_h36m17
 from drpose.inference.detector import Detections, detect, is_keypoint_file
+from drpose.inference.framing import FRAMINGS, Framing, person_framing, whole_images
+from drpose.inference.missing import fill_absent_frames
 from drpose.inference.root import estimate_root
 from drpose.io import atomic_write_npz
 from drpose.locations import conf_dir
@@ -81,12 +85,13 @@ def read_inputs(cfg: DictConfig) -> Inputs2D:
     return Inputs2D(xy, conf, det.sizes, det.frame_ids, det.fps, detections=det)
 
 
-def camera_vectors(inp: Inputs2D, cfg: DictConfig) -> np.ndarray:
-    """(N, 9) camera vectors: the config's intrinsics, else the file's, else the documented default."""
+def camera_vectors(inp: Inputs2D, cfg: DictConfig, framing: Framing) -> np.ndarray:
+    """(N, 9) camera vectors of the frames' virtual images (:mod:`drpose.inference.framing`): the config's
+    intrinsics, else the file's, else the documented default, the principal point moved with the crop."""
     out = np.zeros((len(inp.xy), 9), dtype=np.float32)
-    warned = False
-    for w, h in np.unique(inp.sizes, axis=0):
-        rows = (inp.sizes == (w, h)).all(axis=1)
+    if cfg.focal_length is None and inp.intrinsics is None:
+        log.warning("no camera intrinsics given: assuming f = 1.15 x image width, centre at the image centre")
+    for i, (w, h) in enumerate(inp.sizes.tolist()):
         if cfg.focal_length is not None:
             intr = Intrinsics(tuple(cfg.focal_length), tuple(cfg.center or (w / 2, h / 2)))
         elif inp.intrinsics is not None:
@@ -94,20 +99,20 @@ def camera_vectors(inp: Inputs2D, cfg: DictConfig) -> np.ndarray:
         else:
             f = DEFAULT_FOCAL_PER_WIDTH * w
             intr = Intrinsics((f, f), (w / 2, h / 2))
-            if not warned:
-                log.warning("no camera intrinsics given: assuming f = 1.15 x image width, centre at the image centre")
-                warned = True
-        out[rows] = intr.camera_vector(int(w), int(h))
+        out[i] = framing.camera_vector(i, intr)
     return out
 
 
-def normalized(xy: np.ndarray, sizes: np.ndarray) -> np.ndarray:
-    """Pixels (N, 17, 2) to model units, each frame with its own image size."""
-    out = np.zeros(xy.shape, dtype=np.float32)
-    for w, h in np.unique(sizes, axis=0):
-        rows = (sizes == (w, h)).all(axis=1)
-        out[rows] = normalize_for_model(xy[rows], int(w), int(h))
-    return out
+def frame_people(xy: np.ndarray, inp: Inputs2D, cfg: DictConfig) -> Framing:
+    """``framing=person``: virtual crops around small people (a 1 s running median of their size in a video,
+    25 frames in a keypoint file, none across a folder's photos); ``framing=image``: the whole images."""
+    if cfg.framing not in FRAMINGS:
+        raise UserError(f"framing={cfg.framing}: expected one of {', '.join(FRAMINGS)}")
+    if cfg.framing == "image":
+        return whole_images(inp.sizes)
+    kind = inp.detections.kind if inp.detections is not None else "keypoints"
+    window = {"video": int(round(inp.fps)) if np.isfinite(inp.fps) else 25, "keypoints": 25}.get(kind, 1)
+    return person_framing(xy, inp.sizes, window=window)
 
 
 def lift(module: Any, x: torch.Tensor, camera: torch.Tensor, weights: torch.Tensor, cfg: DictConfig,
@@ -146,14 +151,19 @@ def predict(cfg: DictConfig) -> tuple[dict[str, np.ndarray], dict[str, float]]:
     inp = read_inputs(cfg)
     module, _ = load_drpose(ckpt)
     module = module.to(cfg.device)
-    filled = fill_missing(inp.xy, inp.conf, threshold=cfg.conf_threshold, max_missing_share=cfg.max_missing_share)
+    if inp.detections is not None:  # BlazePose places hidden joints too: only frames without a person are filled
+        filled = fill_absent_frames(inp.xy, inp.conf, inp.detections.detected, threshold=cfg.conf_threshold,
+                                    max_missing_share=cfg.max_missing_share)
+    else:
+        filled = fill_missing(inp.xy, inp.conf, threshold=cfg.conf_threshold, max_missing_share=cfg.max_missing_share)
     n = len(inp.xy)
     if (~filled.valid).any():
         log.warning("%d of %d frames have no person or too many missing joints: predicted but flagged valid=False",
                     (~filled.valid).sum(), n)
     dev = torch.device(cfg.device)
-    x = torch.as_tensor(normalized(filled.xy, inp.sizes), device=dev)  # (N, 17, 2)
-    camera = torch.as_tensor(camera_vectors(inp, cfg), device=dev)  # (N, 9)
+    framing = frame_people(filled.xy, inp, cfg)
+    x = torch.as_tensor(framing.to_model(filled.xy), device=dev)  # (N, 17, 2)
+    camera = torch.as_tensor(camera_vectors(inp, cfg, framing), device=dev)  # (N, 9)
     w = ~filled.missing
     w[~w.any(axis=1)] = True  # no joint of its own: the root follows the filled (interpolated) keypoints
     weights = torch.as_tensor(w, dtype=torch.float32, device=dev)
@@ -171,6 +181,7 @@ def predict(cfg: DictConfig) -> tuple[dict[str, np.ndarray], dict[str, float]]:
         "keypoints_2d": inp.xy.astype(np.float32), "scores": inp.conf.astype(np.float32),
         "image_size": inp.sizes.astype(np.int64), "fps": np.float64(inp.fps),
         "input_kind": np.array(inp.detections.kind if inp.detections is not None else "keypoints"),
+        "crop_origin": framing.origin.astype(np.float32), "crop_size": framing.size.astype(np.float32),
     }
     if hyps.shape[1] >= 2:  # the checkpoint's calibration for this K applied to the spread (docs/uncertainty.md)
         out["uncertainty"] = mm(joint_uncertainty(hyps, module.calibration, OmegaConf.to_container(cfg.sampler, resolve=True)))
@@ -222,6 +233,7 @@ def write_outputs(out: dict[str, np.ndarray], cfg: DictConfig, run_dir: Path) ->
     return path
 
 
+@reports_override_errors("predict")
 @hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="predict")
 @reports_user_errors
 def main(cfg: DictConfig) -> Any:

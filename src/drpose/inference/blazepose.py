@@ -9,8 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from drpose.inference import COCO17_NAMES, coco17_to_h36m17  # the package keeps its public names
-from drpose.inference.layouts import keypoint_arrays
+from drpose.inference.layouts import COCO17_NAMES, coco17_to_h36m17, keypoint_arrays
 
 BLAZEPOSE33_NAMES = (
     "nose", "left_eye_inner", "left_eye", "left_eye_outer", "right_eye_inner", "right_eye", "right_eye_outer",

@@ -5,10 +5,11 @@ protobuf < 5, drpose's environment has NumPy 2 and protobuf 7. So ``make install
 ``.venv-detector/`` and drpose runs :mod:`drpose.inference.detector_worker` there as a subprocess; they
 exchange plain-array ``.npz`` files (read with ``allow_pickle=False``) and raw RGB frames on pipes.
 
-Which person: BlazePose's pose solution finds one person per frame. On a photo (and on every image of a
-folder) it takes the person its detector scores highest; in a video it detects once and then follows that
-person by the region of the previous frame's landmarks, detecting again only when it loses them (it may
-then pick someone else). ``person_box`` restricts the detector to a pixel box, to choose the person.
+Which person: BlazePose's pose solution finds one person per image it is given. The worker gives it the
+whole frame, else tiles of it (small people), and takes the largest person found; in a video it then
+follows that person in a crop around their last position (``Follower``), searching again after 1 s without
+them (it may then pick someone else). ``person_box`` restricts the search to a pixel box, to choose the
+person (docs/keypoints.md, "Which person").
 """
 
 from __future__ import annotations

@@ -13,7 +13,8 @@ import numpy as np
 
 from drpose.geometry.skeleton import JOINT_NAMES, NUM_JOINTS
 from drpose.inference.keypoints import Intrinsics, Keypoints2D
-from drpose.inference.layouts import LAYOUT_ALIASES, COCO17_NAMES, LAYOUTS, coco17_to_h36m17
+from drpose.inference.blazepose import BLAZEPOSE33_NAMES, blazepose33_to_h36m17
+from drpose.inference.layouts import LAYOUT_ALIASES, LAYOUT_JOINTS, COCO17_NAMES, LAYOUTS, coco17_to_h36m17
 
 _COCO_FLAT = NUM_JOINTS * 3  # a COCO "keypoints" list: [x1, y1, v1, ..., x17, y17, v17]
 _NPZ_KEYS = ("keypoints", "width", "height", "layout", "frame_ids", "focal_length", "center")
@@ -36,9 +37,9 @@ def load_keypoints(
 ) -> Keypoints2D:
     """Read one person's 2D keypoints from a detector JSON or a ``.npy`` / ``.npz`` array file.
 
-    ``layout``: ``"coco17"``, ``"h36m17"`` or ``"auto"`` (from the file's ``layout`` entry, else COCO-17 for
-    COCO-format keypoint lists; bare arrays must say). The image size comes from the file or the
-    arguments. Formats, person selection and NaN rules: docs/keypoints.md.
+    ``layout``: ``"coco17"``, ``"h36m17"``, ``"blazepose33"`` or ``"auto"`` (from the file's ``layout`` entry,
+    else COCO-17 for COCO-format keypoint lists and BlazePose-33 for 33-joint arrays; 17-joint arrays must
+    say). The image size comes from the file or the arguments. Formats, person selection and NaN rules: docs/keypoints.md.
     """
     path = Path(path)
     if layout != "auto" and layout not in LAYOUTS:
@@ -56,13 +57,16 @@ def load_keypoints(
     w = _resolve_size(path, "width", width, raw.sizes)
     h = _resolve_size(path, "height", height, raw.sizes)
     xy, conf = _checked_points(path, raw, resolved)
-    if resolved == "coco17":
+    if resolved == "blazepose33":
+        _not_normalised(path, xy, conf, w, h)
+    if resolved in ("coco17", "blazepose33"):
+        convert = coco17_to_h36m17 if resolved == "coco17" else blazepose33_to_h36m17
         with np.errstate(over="ignore", invalid="ignore"):
-            xy, conf = coco17_to_h36m17(xy, conf)
+            xy, conf = convert(xy, conf)
         if not np.all(np.isfinite(xy)):  # derived joints of coordinates near the float limit overflow
             f, j = np.argwhere(~np.isfinite(xy).all(axis=-1))[0]
             raise ValueError(f"keypoint file {path}: frame {raw.frame_ids[f]!r}: joint {j} ({JOINT_NAMES[j]}) "
-                             f"derived from COCO-17 is not finite; expected pixel coordinates, found values near "
+                             f"derived from {resolved} is not finite; expected pixel coordinates, found values near "
                              f"the float limit")
     return Keypoints2D(xy=xy, conf=conf, width=w, height=h, intrinsics=raw.intrinsics,
                        frame_ids=raw.frame_ids, source_layout=resolved)
@@ -78,12 +82,18 @@ def _layout_entry(path: Path, value: Any) -> str:
 
 
 def _resolve_layout(path: Path, requested: str, raw: _RawKeypoints) -> str:
+    joints = raw.points.shape[1]
     if requested != "auto":
         if raw.declared_layout is not None and raw.declared_layout != requested:
             raise ValueError(f"keypoint file {path} declares layout '{raw.declared_layout}' "
                              f"but layout='{requested}' was asked for")
-        return requested
-    layout = raw.declared_layout or raw.encoding_layout
+        layout: str | None = requested
+    else:
+        layout = raw.declared_layout or raw.encoding_layout or ("blazepose33" if joints == 33 else None)
+    if layout is not None and LAYOUT_JOINTS[layout] != joints:
+        raise ValueError(f"keypoint file {path} has {joints} joints per frame, but layout '{layout}' has "
+                         f"{LAYOUT_JOINTS[layout]}; give a layout of {joints} joints "
+                         f"({', '.join(k for k, n in LAYOUT_JOINTS.items() if n == joints)})")
     if layout is None:
         raise ValueError(f"keypoint file {path}: cannot tell the joint layout; 17-joint arrays may be COCO-17 "
                          f"or H36M-17: pass layout='coco17' or layout='h36m17' (or store a 'layout' entry)")
@@ -139,8 +149,17 @@ def _checked_points(path: Path, raw: _RawKeypoints, layout: str) -> tuple[np.nda
 
 
 def _joint_name(layout: str, j: int) -> str:
-    names = COCO17_NAMES if layout == "coco17" else JOINT_NAMES
+    names = {"coco17": COCO17_NAMES, "blazepose33": BLAZEPOSE33_NAMES}.get(layout, JOINT_NAMES)
     return f"{j} ({names[j]})"
+
+
+def _not_normalised(path: Path, xy: np.ndarray, conf: np.ndarray, width: int, height: int) -> None:
+    """BlazePose landmarks are pixels here: MediaPipe's own ``landmark.x`` / ``.y`` are fractions of the image."""
+    given = xy[conf > 0]
+    if len(given) and width > 2 and height > 2 and np.all((given >= -0.5) & (given <= 1.5)):
+        raise ValueError(f"keypoint file {path}: every BlazePose coordinate lies between -0.5 and 1.5, in a "
+                         f"{width}x{height} image: they look like MediaPipe's normalised landmarks; store pixels "
+                         f"(x * width, y * height)")
 
 
 def _points_array(path: Path, value: Any, what: str) -> np.ndarray:
@@ -149,9 +168,10 @@ def _points_array(path: Path, value: Any, what: str) -> np.ndarray:
         arr = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError) as err:
         raise ValueError(f"keypoint file {path}: {what} is not a numeric array ({err})") from err
-    if arr.ndim != 3 or arr.shape[1] != NUM_JOINTS or arr.shape[2] not in (2, 3):
+    if arr.ndim != 3 or arr.shape[1] not in (NUM_JOINTS, 33) or arr.shape[2] not in (2, 3):
         raise ValueError(f"keypoint file {path}: {what} has shape {arr.shape}; expected (N, 17, 2) or "
-                         f"(N, 17, 3) [x, y(, confidence)] with 17 joints in COCO-17 or H36M-17 order")
+                         f"(N, 17, 3) [x, y(, confidence)] with 17 joints in COCO-17 or H36M-17 order, or "
+                         f"(N, 33, 2|3) in BlazePose-33 order")
     return arr
 
 
@@ -180,7 +200,7 @@ def _load_numpy(path: Path) -> np.ndarray | dict[str, np.ndarray]:
             return {k: loaded[k] for k in loaded.files}
     except Exception as err:  # noqa: BLE001 - a damaged archive or header raises zip, zlib, EOF, token errors
         raise ValueError(f"keypoint file {path} holds pickled Python objects or is not a NumPy file ({err}); "
-                         f"drpose reads plain arrays: keypoints (N, 17, 2|3) and optional {list(_NPZ_KEYS[1:])}"
+                         f"drpose reads plain arrays: keypoints (N, 17|33, 2|3) and optional {list(_NPZ_KEYS[1:])}"
                          ) from err
 
 
@@ -192,7 +212,7 @@ def _read_array_file(path: Path) -> _RawKeypoints:
     if len(data) == 1 and next(iter(data)) not in _NPZ_KEYS:  # np.savez(path, array): the one array
         data = {"keypoints": next(iter(data.values()))}
     if "keypoints" not in data or set(data) - set(_NPZ_KEYS):
-        raise ValueError(f"keypoint file {path} has arrays {sorted(data)}; expected 'keypoints' (N, 17, 2|3) "
+        raise ValueError(f"keypoint file {path} has arrays {sorted(data)}; expected 'keypoints' (N, 17|33, 2|3) "
                          f"and optionally {list(_NPZ_KEYS[1:])}")
     arr = _points_array(path, data["keypoints"], "'keypoints'")
     raw = _RawKeypoints(points=arr, frame_ids=list(range(len(arr))))

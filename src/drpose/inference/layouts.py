@@ -1,4 +1,5 @@
-"""Keypoint layouts: the COCO-17 joint names and the conversion of COCO-17 keypoints to Human3.6M-17.
+"""Keypoint layouts: the COCO-17 joint names and the conversion of COCO-17 keypoints to Human3.6M-17
+(BlazePose-33, MediaPipe's layout, is converted through COCO-17: :mod:`drpose.inference.blazepose`).
 
 The derivation of each Human3.6M joint and its known biases are explained in ``docs/keypoints.md``.
 """
@@ -14,9 +15,12 @@ COCO17_NAMES = (
     "left_elbow", "right_elbow", "left_wrist", "right_wrist", "left_hip", "right_hip",
     "left_knee", "right_knee", "left_ankle", "right_ankle",
 )
-LAYOUTS = ("coco17", "h36m17")
+LAYOUTS = ("coco17", "h36m17", "blazepose33")
 # Layout names accepted inside files (VideoPose3D metadata says "coco" / "h36m").
-LAYOUT_ALIASES = {"coco17": "coco17", "coco": "coco17", "h36m17": "h36m17", "h36m": "h36m17"}
+LAYOUT_ALIASES = {"coco17": "coco17", "coco": "coco17", "h36m17": "h36m17", "h36m": "h36m17",
+                  "blazepose33": "blazepose33", "blazepose": "blazepose33"}
+# Joints per keypoint of each layout.
+LAYOUT_JOINTS = {"coco17": 17, "h36m17": 17, "blazepose33": 33}
 # Head = eye midpoint + HEAD_EXTRAPOLATION * (eye midpoint - Thorax): Human3.6M's Head joint is the top of
 # the head, ~236 mm above Thorax, while the eyes are ~156 mm above it (docs/keypoints.md): 236/156 - 1 ~ 0.5.
 HEAD_EXTRAPOLATION = 0.5

@@ -60,3 +60,32 @@ def fill_missing(
     unrecoverable = missing.all(axis=0).any()
     valid = (missing.mean(axis=1) <= max_missing_share) & ~unrecoverable
     return FilledKeypoints(xy=out, missing=missing, valid=valid)
+
+
+def fill_absent_frames(
+    kp: np.ndarray,
+    conf: np.ndarray,
+    present: np.ndarray,
+    threshold: float = DEFAULT_CONF_THRESHOLD,
+    max_missing_share: float = DEFAULT_MAX_MISSING_SHARE,
+) -> FilledKeypoints:
+    """The policy for a detector that places every joint of the person it finds (BlazePose does, hidden ones too).
+
+    A low-confidence joint of a frame with a person keeps the detector's own estimate (it is usually near the
+    truth: an arm behind the body; interpolating it from the nearest frame where it was seen could take it
+    from seconds away, or from another person); only frames without a person (``present`` False) are filled,
+    every joint interpolated over time as in :func:`fill_missing`. ``missing`` and ``valid`` follow the
+    confidences as there: a frame without a person, or with more than ``max_missing_share`` of its joints
+    below ``threshold``, is invalid.
+    """
+    kp = np.asarray(kp, dtype=np.float64)
+    present = np.asarray(present, dtype=bool)
+    if present.shape != kp.shape[:1]:
+        raise ValueError(f"fill_absent_frames: present must have shape {kp.shape[:1]}, found {present.shape}")
+    if not np.isfinite(kp[present]).all():
+        raise ValueError("fill_absent_frames: a frame with a person has non-finite keypoints")
+    by_frame = fill_missing(kp, np.repeat(present[:, None], NUM_JOINTS, axis=1).astype(np.float64), threshold=0.5,
+                            max_missing_share=1.0)
+    confidences = fill_missing(kp, conf, threshold=threshold, max_missing_share=max_missing_share)
+    valid = (confidences.missing.mean(axis=1) <= max_missing_share) & present
+    return FilledKeypoints(xy=by_frame.xy, missing=confidences.missing, valid=valid)
