@@ -72,7 +72,9 @@ def test_eval_data_override_and_bad_key(tmp_path):
     base = [f"ckpt_path={ckpt}", "logger=none", "trainer.enable_progress_bar=false", "eval.figures=0"]
     res = evaluate(compose("eval", tmp_path / "e", [*base, "data.test_subjects=[S9]"]))
     assert res["n_samples"] == 12 * 4
-    with pytest.raises(KeyError, match="data.noise is not an option of the checkpoint's dataset"):
+    from drpose.errors import UserError
+
+    with pytest.raises(UserError, match="data.noise is not an option of the checkpoint's dataset"):
         evaluate(compose("eval", tmp_path / "e2", [*base, "data.noise=none"]))
 
 
