@@ -141,3 +141,35 @@ def test_stored_optim_target_is_checked_and_old_lightning_checkpoints_load(tmp_p
     # The module's own Lightning hyper-parameters keep that layout (what trust.check_targets reads).
     assert set(module.hparams) == {"cfg", "kind"} and module.hparams["kind"] == "drpose"
     assert np.isclose(module.hparams["cfg"]["optim"]["lr"], cfg["optim"]["lr"])
+
+
+def _reachable(start: str) -> set[str]:
+    """Every drpose module ``start`` imports, directly or through others (top-level and function imports)."""
+    from test_import_rules import SRC, drpose_imports
+
+    files = {".".join(p.relative_to(SRC.parent).with_suffix("").parts).removesuffix(".__init__"): p
+             for p in SRC.rglob("*.py")}
+
+    def deps(name: str) -> set[str]:
+        out = set()
+        for imp in drpose_imports(files[name]):
+            parts = imp.split(".")
+            out |= {".".join(parts[:k]) for k in range(len(parts), 0, -1) if ".".join(parts[:k]) in files}
+        return out - {name}
+
+    seen, todo = set(), [start]
+    while todo:
+        for dep in deps(todo.pop()) - seen:
+            seen.add(dep)
+            todo.append(dep)
+    return seen
+
+
+@pytest.mark.parametrize("module", ["drpose.calibrate", "drpose.loading", "drpose.trainers", "drpose.lit.build",
+                                    "drpose.callbacks.evaluation"])
+def test_no_import_runs_back_to_the_runner(module):
+    """The calibrate <-> runner cycle (lazy imports of runner inside calibrate) is gone: the runner imports
+    calibrate, loading and trainers; none of them reaches the runner again."""
+    reach = _reachable(module)
+    assert "drpose.runner" not in reach and module not in reach
+    assert "drpose.calibrate" in _reachable("drpose.runner")
