@@ -7,6 +7,8 @@ defaults:
   - hydra: default
 
 task_name: predict
+# torch threads: auto = the free cores (drpose.threads; OMP_NUM_THREADS wins) or a number
+threads: auto
 ckpt_path: ???
 input: ???
 # Written into the run folder unless an absolute path is given.

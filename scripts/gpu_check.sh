@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# One GPU check in under 8 minutes, written to ONE json file (docs/benchmarks.md#gpu-check):
+# One GPU check in under 8 minutes (step limits 60 + 180 + 90 + 120 s = 7.5 min), written to ONE json file (docs/benchmarks.md#gpu-check):
 #   1. the cuda-marked tests;  2. python -m drpose.bench --device cuda (fp32 and bf16 rows);
 #   3. python train.py trainer=gpu on the synthetic default, 1 epoch per stage;
 #   4. eval.py with H=200, K=100 on 1,000 CMU test poses of a trained CMU checkpoint.
@@ -38,7 +38,7 @@ if [ $QUICK = 1 ]; then
   TRAIN_ARGS="data.train_clips=1 data.val_clips=1 data.test_clips=1 data.generator.frames_per_clip=12 data.batch_size=64 sampler.H=2 sampler.K=2"
   EVAL_ARGS="data.limit=16 sampler.H=4 sampler.K=2"
 else
-  BENCH_ARGS="--grid 200x100"
+  BENCH_ARGS="--grid 200x100 --min-time 1"
   TRAIN_ARGS=""
   EVAL_ARGS="data.limit=1000 sampler.H=200 sampler.K=100"
 fi
@@ -56,11 +56,11 @@ step() {
 }
 
 T0=$(date +%s)
-step tests 90 $PY -m pytest -q -m cuda -p no:cacheprovider tests
+step tests 60 $PY -m pytest -q -m cuda -p no:cacheprovider tests
 step bench 180 $PY -m drpose.bench --device "$DEVICE" $BENCH_ARGS --out "$WORK/bench.json"
-step train 120 $PY train.py trainer=$TRAINER stages.predictor.max_epochs=1 stages.refiner.max_epochs=1 logger=none \
+step train 90 $PY train.py trainer=$TRAINER stages.predictor.max_epochs=1 stages.refiner.max_epochs=1 logger=none \
   trainer.enable_progress_bar=false eval.figures=0 $TRAIN_ARGS hydra.run.dir="$WORK/train"
-step eval 150 $PY eval.py ckpt_path="$CKPT" trainer=$TRAINER logger=none trainer.enable_progress_bar=false \
+step eval 120 $PY eval.py ckpt_path="$CKPT" trainer=$TRAINER logger=none trainer.enable_progress_bar=false \
   eval.figures=0 $EVAL_ARGS hydra.run.dir="$WORK/eval"
 
 $PY - "$WORK" "$OUT" "$DEVICE" "$QUICK" "$CKPT" "$T0" <<'EOF'

@@ -45,6 +45,7 @@ from drpose.inference.root import estimate_root
 from drpose.io import atomic_write_npz
 from drpose.locations import conf_dir
 from drpose.runner import load_drpose
+from drpose.threads import configure_threads
 
 log = logging.getLogger("drpose")
 # Human3.6M's cameras have f ~ 1.15 x image width; the lifter was trained on that field of view.
@@ -237,6 +238,7 @@ def write_outputs(out: dict[str, np.ndarray], cfg: DictConfig, run_dir: Path) ->
 @hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="predict")
 @reports_user_errors
 def main(cfg: DictConfig) -> Any:
+    configure_threads(cfg.get("threads", "auto"))  # before any torch work (drpose.threads)
     out, seconds = predict(cfg)
     path = write_outputs(out, cfg, Path(cfg.paths.output_dir))
     log.info("wrote %s (%d frames, %d hypotheses)", path, len(out["pose_3d"]), out["hypotheses"].shape[1])
