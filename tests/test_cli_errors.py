@@ -15,7 +15,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from drpose.errors import USER_ERROR_EXIT, UserError, reports_user_errors
+from drpose.cli_errors import reports_user_errors
+from drpose.errors import USER_ERROR_EXIT, UserError
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -132,7 +133,8 @@ def run_cli(tmp_path: Path, argv: list[str], **env_vars: str) -> subprocess.Comp
 
 HYDRA_APP = """
 import os, hydra
-from drpose.errors import UserError, reports_user_errors
+from drpose.cli_errors import reports_user_errors
+from drpose.errors import UserError
 
 @hydra.main(version_base="1.3", config_path=None)
 @reports_user_errors

@@ -13,7 +13,8 @@ from omegaconf import DictConfig, OmegaConf
 
 import drpose.config  # noqa: F401  (registers resolvers)
 from drpose.config_checks import check_data_files
-from drpose.errors import UserError, reports_override_errors, reports_user_errors
+from drpose.cli_errors import reports_override_errors, reports_user_errors
+from drpose.errors import UserError
 from drpose.locations import conf_dir
 from drpose.runner import load_drpose, run_test
 from drpose.threads import configure_threads

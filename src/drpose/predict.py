@@ -33,7 +33,8 @@ from omegaconf import DictConfig, OmegaConf
 import drpose.config  # noqa: F401  (registers resolvers)
 from drpose.calibrate import joint_uncertainty
 from drpose.diffusion.reduction import aggregate_jpma, average
-from drpose.errors import UserError, reports_override_errors, reports_user_errors
+from drpose.cli_errors import reports_override_errors, reports_user_errors
+from drpose.errors import UserError
 from drpose.eval import resolve_checkpoint
 from drpose.geometry.skeleton import JOINT_NAMES
 from drpose.inference import Intrinsics, fill_missing, load_keypoints

@@ -17,11 +17,11 @@ from lightning.pytorch.utilities.exceptions import SIGTERMException
 from omegaconf import DictConfig
 
 import drpose.config  # noqa: F401  (registers resolvers)
-from drpose.errors import reports_override_errors, reports_user_errors
 from drpose.callbacks.divergence import DIVERGED_EXIT, DivergenceGuard, TrainingDiverged
 from drpose.callbacks.training import EpochSeed, SaveOnInterrupt
 from drpose.calibrate import calibrate_after_training
 from drpose.checkpoint import load_checkpoint, save_checkpoint
+from drpose.cli_errors import reports_override_errors, reports_user_errors
 from drpose.lit.build import NO_REFINER, drpose_module, predictor_module
 from drpose.loading import load_drpose
 from drpose.locations import conf_dir

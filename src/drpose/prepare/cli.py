@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import importlib
 
-from drpose.errors import reports_user_errors
+from drpose.cli_errors import reports_user_errors
 
 # Each module exposes ``add_parser(subparsers)`` that registers its sub-command with ``func=``.
 COMMANDS = ("drpose.prepare.h36m", "drpose.prepare.mpi3dhp", "drpose.prepare.check", "drpose.prepare.mocap_import")
