@@ -53,3 +53,71 @@ def test_lower_layers_never_import_drpose_data(part: str) -> None:
     bad = {str(f.relative_to(SRC)): sorted(m for m in drpose_imports(f) if m == "drpose.data" or m.startswith("drpose.data."))
            for f in files}
     assert {k: v for k, v in bad.items() if v} == {}
+
+
+def module_name(path: Path) -> str:
+    rel = path.relative_to(SRC.parent).with_suffix("")
+    parts = rel.parts[:-1] if rel.name == "__init__" else rel.parts
+    return ".".join(parts)
+
+
+def import_graph() -> dict[str, set[str]]:
+    """drpose module -> the drpose modules it imports (``from pkg import name`` resolved to pkg.name if that is
+    a module, else pkg), at the top or inside functions."""
+    files = {module_name(f): f for f in SRC.rglob("*.py")}
+    graph = {}
+    for name, path in files.items():
+        targets = set()
+        for imported in drpose_imports(path):
+            while imported not in files and "." in imported:
+                imported = imported.rsplit(".", 1)[0]
+            if imported in files and imported != name:
+                targets.add(imported)
+        graph[name] = targets
+    return graph
+
+
+def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """Every strongly connected group of more than one module (Tarjan's algorithm)."""
+    index, low, stack, on, found = {}, {}, [], set(), []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in graph.get(v, ()):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            group = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                group.append(w)
+                if w == v:
+                    break
+            if len(group) > 1:
+                found.append(sorted(group))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return found
+
+
+def test_cycle_finder_on_a_hand_made_graph() -> None:
+    graph = {"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}, "e": {"e"}}
+    assert cycles(graph) == [["a", "b", "c"]]
+
+
+def test_no_import_cycles() -> None:
+    """No two drpose modules import each other, directly or through others, even inside functions
+    (a package's __init__ re-exporting its own modules is not a cycle: it is skipped)."""
+    graph = import_graph()
+    assert len(graph) > 80
+    inits = {module_name(f) for f in SRC.rglob("__init__.py")}
+    graph = {k: {t for t in v if t not in inits} for k, v in graph.items() if k not in inits}
+    assert cycles(graph) == []
