@@ -138,3 +138,24 @@ def test_summarize_baselines_and_pose_spearman():
     assert math.isfinite(res["baseline/constant_per_joint/spearman_joint"])
     with pytest.raises(ValueError, match="scale"):
         summarize(sigma, error, torch.ones(3))
+
+
+def test_calibration_entry_records_the_sampler_method_and_warns_on_a_mismatch(caplog):
+    import logging
+
+    from drpose.calibrate import fit_entry, stored_scale
+
+    g = torch.Generator().manual_seed(3)
+    sigma = torch.rand(40, 16, generator=g, dtype=torch.float64) + 0.5
+    arrays = {"sigma": sigma, "error": 2.0 * sigma}
+    entry = fit_entry(arrays, {"H": 10, "K": 1, "method": "ddim", "eta": 1.0}, "val")
+    assert entry["method"] == "ddim" and "sampler" not in entry
+    with caplog.at_level(logging.WARNING, logger="drpose"):
+        stored_scale({"K1": entry}, {"H": 10, "K": 1, "method": "ddim", "eta": 1.0})
+        assert not caplog.records
+        stored_scale({"K1": entry}, {"H": 10, "K": 1, "method": "other", "eta": 1.0})
+        assert "method=ddim" in caplog.text
+        caplog.clear()
+        old = {k: v for k, v in entry.items() if k != "method"}  # written before the rename: nothing to compare
+        stored_scale({"K1": old}, {"H": 10, "K": 1, "method": "ddim", "eta": 1.0})
+        assert not caplog.records

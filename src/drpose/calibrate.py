@@ -43,8 +43,8 @@ def stored_scale(calibration: dict[str, Any] | None, sampler: dict[str, Any]) ->
     entry = calibration.get(key)
     if entry is None:
         return None, f"none: the checkpoint stores calibrations for {sorted(calibration)}, not {key} (scale 1)"
-    for name in ("H", "sampler", "eta"):
-        if name in sampler and entry.get(name) != sampler[name]:
+    for name in ("H", "method", "eta"):  # entries written before the sampler.method rename lack "method"
+        if name in sampler and name in entry and entry[name] != sampler[name]:
             log.warning("calibration %s was fitted with %s=%s, this eval uses %s=%s", key, name, entry.get(name), name, sampler[name])
     return (torch.tensor(entry["scale"], dtype=torch.float64),
             f"{entry['kind']} fitted on {entry['n_poses']} {entry['split']} poses at H={entry['H']}, K={entry['K']}")
@@ -70,7 +70,7 @@ def fit_entry(arrays: dict[str, torch.Tensor], sampler: dict[str, Any], split: s
     if split != "val":
         raise ValueError(f"a calibration is fitted on the validation split only, not on '{split}'")
     fit = choose_calibration(arrays["sigma"], arrays["error"])
-    return {**fit, "H": int(sampler["H"]), "K": int(sampler["K"]), "sampler": str(sampler.get("sampler")),
+    return {**fit, "H": int(sampler["H"]), "K": int(sampler["K"]), "method": str(sampler.get("method", "ddim")),
             "eta": float(sampler.get("eta", 1.0)), "split": split}
 
 
