@@ -202,6 +202,7 @@ def _check_cdf(pose) -> None:
 @example(mat_bytes({k: v for k, v in MAT.items() if k != "valid_frame"}))  # was KeyError
 @example(mat_bytes(MAT)[:-100])  # truncated HDF5: was OSError
 @example(mat_bytes({**MAT, "annot3": np.asarray([[b"ab"]])}))  # strings
+@example(mat_bytes(MAT).replace(b"valid_frame", b"\xf6alid_frame", 1))  # a non-UTF-8 name: was TypeError (seed 41)
 def test_3dhp_mat_reads_or_names_the_file(raw) -> None:
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / "annot_data.mat"

@@ -36,7 +36,8 @@ def _read_dataset(mat, path: Path, key: str, tail: tuple[int, ...]) -> np.ndarra
     import h5py
 
     if key not in mat:
-        raise ValueError(f"{path}: no dataset '{key}' (found: {sorted(mat.keys())})")
+        # a damaged name table gives names h5py returns as bytes: show every name as text
+        raise ValueError(f"{path}: no dataset '{key}' (found: {sorted(str(k) for k in mat.keys())})")
     if not isinstance(mat[key], h5py.Dataset) or mat[key].dtype.kind not in "biuf":
         found = mat[key].dtype if isinstance(mat[key], h5py.Dataset) else type(mat[key]).__name__
         raise ValueError(f"{path}: '{key}' is {found}, expected a numeric dataset")
