@@ -171,3 +171,12 @@ def test_method_citations_name_existing_sections():
              for m in re.findall(r"method\.md#([a-z0-9-]+)", p.read_text(errors="replace"))}
     assert len(cited) > 40  # the citations exist at all
     assert sorted(c for c in cited if c[1] not in slugs) == []
+
+
+@pytest.mark.parametrize("option", DATA_OPTIONS)
+def test_every_dataset_shuffles_with_the_run_seed(tmp_path, option):
+    """The training-batch order follows the run's seed for every dataset (it was fixed at 1 for cmu, h36m and
+    3dhp, so their seeds differed only in the initialisation and the diffusion noise)."""
+    assert "seed" not in yaml.safe_load((CONF / "data" / f"{option}.yaml").read_text())  # one source: _base
+    for seed in (1, 7):
+        assert compose("train", tmp_path, [f"data={option}", f"seed={seed}"]).data.seed == seed

@@ -7,3 +7,4 @@ flip_train: true                       # every training frame also seen mirrored
 stride: 1                              # every n-th frame of each training/validation clip
 test_stride: 1
 limit: null                            # most rows per split (evenly spaced), null = all
+seed: ${oc.select:seed,1}              # training-batch shuffling: the run's seed (every dataset)

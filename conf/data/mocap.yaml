@@ -24,4 +24,3 @@ val_clip_every: 5                      # with val_subjects empty: every 5th clip
 train_subjects: ???
 val_subjects: []
 test_subjects: ???                     # distinct people; never select or tune on them
-seed: ${oc.select:seed,1}              # training-batch shuffling (the run's seed)

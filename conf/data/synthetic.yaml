@@ -31,4 +31,3 @@ train_subjects: [S1, S5, S6, S7]
 val_subjects: [S8]
 test_subjects: [S9, S11]               # distinct people, never used for selection
 val_clip_every: 0                      # only used when val_subjects is empty
-seed: ${oc.select:seed,1}              # training-batch shuffling (the run's seed)
