@@ -208,3 +208,7 @@ def test_prepare_mistakes_print_one_line(tmp_path):
                              tmp_path / "out.npz"), str(tmp_path / "walk.bvh"))
     one_error_line(cli_error(tmp_path, "-m", "drpose.prepare.cli", "3dhp", "--source", absent, "--output",
                              tmp_path / "out"), str(absent))
+    # argparse's own mistakes (two lines: usage + error) are one line too, pointing to --help
+    one_error_line(cli_error(tmp_path, "-m", "drpose.prepare.cli", "bogus"), "invalid choice: 'bogus'", "--help")
+    one_error_line(cli_error(tmp_path, "-m", "drpose.prepare.cli"), "required: command")
+    one_error_line(cli_error(tmp_path, "-m", "drpose.prepare.cli", "mocap"), "drpose-prepare mocap", "required")

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import argparse
 import functools
 import sys
 from collections.abc import Callable
@@ -59,3 +60,13 @@ def reports_override_errors(config_name: str) -> Callable[[F], F]:
         return wrapper  # type: ignore[return-value]
 
     return decorate
+
+
+class OneLineArgumentParser(argparse.ArgumentParser):
+    """An ``ArgumentParser`` whose usage mistakes (unknown or missing sub-command, bad option) print one
+    ``error:`` line that points to ``--help`` and exit 2, like every other user mistake (argparse prints the
+    usage and the error on two lines). Its sub-command parsers are of the same class."""
+
+    def error(self, message: str):  # type: ignore[override]
+        print(f"error: {self.prog}: {message} (see {self.prog} --help)", file=sys.stderr, flush=True)
+        raise SystemExit(USER_ERROR_EXIT)

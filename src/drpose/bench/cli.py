@@ -14,6 +14,7 @@ import torch
 from lightning.fabric.utilities.warnings import PossibleUserWarning
 
 import drpose.bench
+from drpose.cli_errors import OneLineArgumentParser
 from drpose.bench.report import format_report
 from drpose.bench.run import run
 from drpose.io import atomic_write_json
@@ -34,7 +35,7 @@ def parse_grid(text: str) -> list[tuple[int, int]]:
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
     hk = lambda text: parse_grid(text)[0]  # noqa: E731
-    p = argparse.ArgumentParser(prog="python -m drpose.bench", description=drpose.bench.__doc__.split("\n")[0])
+    p = OneLineArgumentParser(prog="python -m drpose.bench", description=drpose.bench.__doc__.split("\n")[0])
     p.add_argument("--device", default="cpu", help="cpu or cuda (default cpu)")
     p.add_argument("--threads", type=int, default=cores, help=f"torch threads (default: all cores, {cores})")
     p.add_argument("--out", type=Path, default=Path("bench.json"), help="result file (default bench.json)")

@@ -5,14 +5,14 @@ from __future__ import annotations
 import argparse
 import importlib
 
-from drpose.cli_errors import reports_user_errors
+from drpose.cli_errors import OneLineArgumentParser, reports_user_errors
 
 # Each module exposes ``add_parser(subparsers)`` that registers its sub-command with ``func=``.
 COMMANDS = ("drpose.prepare.h36m", "drpose.prepare.mpi3dhp", "drpose.prepare.check", "drpose.prepare.mocap_import")
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="drpose-prepare", description=__doc__)
+    parser = OneLineArgumentParser(prog="drpose-prepare", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
     for name in COMMANDS:
         importlib.import_module(name).add_parser(sub)
