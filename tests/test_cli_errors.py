@@ -182,7 +182,7 @@ def test_train_config_mistakes_print_one_line(tmp_path):
                    "data.file_3d", str(tmp_path / "empty" / "data_3d_cmu.npz"))
     # a key that is not in the config: Hydra's own error (several lines, exit 1) becomes one line with the keys
     one_error_line(cli_error(tmp_path, REPO / "train.py", "data=cmu", "data.roots=/x", run),
-                   "data.roots is not an option of data", "root, skip_actions", "+data.roots=")
+                   "data.roots is not an option of data", " root, ", "skip_actions", "+data.roots=")
     one_error_line(cli_error(tmp_path, REPO / "train.py", "data=cmuu", run), "data/cmuu", "cmu", "synthetic")
 
 
