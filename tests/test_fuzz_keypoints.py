@@ -97,6 +97,8 @@ TRUNCATED_NPZ = _npz_bytes(NPZ)[:-40]
 DICT_INTRINSICS = json.dumps({**KEYPOINT_DICT, "intrinsics": {"focal_length": {"f": 1}, "center": [1, 2]}}).encode()
 LAYOUT_OF_SIZE_2 = _npz_bytes({**NPZ, "layout": np.array(["coco17", "h36m17"])})
 RAGGED_CENTER = json.dumps({**KEYPOINT_DICT, "intrinsics": {"focal_length": 1000, "center": [[1, 2], [3]]}}).encode()
+HUGE_WIDTH = json.dumps({**KEYPOINT_DICT, "width": -(2**63) - 1}).encode()  # beyond int64: numpy's isfinite refused it
+HUGER_WIDTH = json.dumps({**KEYPOINT_DICT, "width": 10**400}).encode()  # beyond float64 too
 
 
 @given(keypoint_files())
@@ -104,6 +106,8 @@ RAGGED_CENTER = json.dumps({**KEYPOINT_DICT, "intrinsics": {"focal_length": 1000
 @example((".json", DICT_INTRINSICS, "auto", None, None))  # was TypeError: float() argument ... not 'dict'
 @example((".npz", LAYOUT_OF_SIZE_2, "auto", None, None))  # was "can only convert an array of size 1"
 @example((".json", RAGGED_CENTER, "auto", None, None))  # was "inhomogeneous shape", no file named
+@example((".json", HUGE_WIDTH, "auto", 1000, 1002))  # was TypeError from np.isfinite (make fuzz SEED=43)
+@example((".json", HUGER_WIDTH, "auto", None, None))  # an integer no float holds
 def test_keypoint_files_load_or_name_the_file(case) -> None:
     suffix, raw, layout, width, height = case
     with tempfile.TemporaryDirectory() as folder:

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import json
+import math
 import numbers
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -100,6 +101,14 @@ def _resolve_layout(path: Path, requested: str, raw: _RawKeypoints) -> str:
     return layout
 
 
+def _finite(v: numbers.Real) -> bool:
+    """A finite number, also for Python ints beyond float64/int64 (JSON allows any integer)."""
+    try:
+        return math.isfinite(v)
+    except OverflowError:
+        return False
+
+
 def _resolve_size(path: Path, name: str, argument: Any, sizes: list[tuple[str, str, Any]]) -> int:
     found = [(where, v) for where, key, v in sizes if key == name]
     if argument is not None:
@@ -110,7 +119,7 @@ def _resolve_size(path: Path, name: str, argument: Any, sizes: list[tuple[str, s
     values = []
     for where, v in found:
         v = v.item() if isinstance(v, np.ndarray) and v.size == 1 else v
-        ok = isinstance(v, numbers.Real) and not isinstance(v, bool) and np.isfinite(v) and v > 0 and v == int(v)
+        ok = isinstance(v, numbers.Real) and not isinstance(v, bool) and _finite(v) and v > 0 and v == int(v)
         if not ok:
             raise ValueError(f"keypoint file {path}: {name} from {where} must be a positive integer, found {v!r}")
         values.append(int(v))
@@ -314,7 +323,7 @@ def _from_records(path: Path, records: Any, images: Any) -> _RawKeypoints:
     scores = []
     for i, (rec, a) in enumerate(zip(records, arr)):
         s = rec.get("score", float(np.nanmean(a[:, 2])) if not np.all(np.isnan(a[:, 2])) else 0.0)
-        if isinstance(s, bool) or not isinstance(s, numbers.Real) or not np.isfinite(s):
+        if isinstance(s, bool) or not isinstance(s, numbers.Real) or not _finite(s):
             raise ValueError(f"keypoint file {path}: record {i}: 'score' must be a finite number, found {s!r}")
         scores.append(float(s))
     sizes: list[tuple[str, str, Any]] = []
