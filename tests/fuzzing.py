@@ -20,6 +20,7 @@ from __future__ import annotations
 import copy
 import os
 import re
+import tempfile
 import traceback
 from collections.abc import Callable
 from pathlib import Path
@@ -211,6 +212,15 @@ def check_contract(load: Callable[[], Any], named: Path | list[Path], error: typ
         return None
     _record("loaded")
     return out
+
+
+def check_file_contract(raw: bytes, name: str, load: Callable[[Path], Any], error: type[ValueError],
+                        check_loaded: Callable[[Any], None]) -> Any:
+    """``raw`` written as the file ``name`` in a fresh folder, then :func:`check_contract` of ``load(path)``."""
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / name
+        path.write_bytes(raw)
+        return check_contract(lambda: load(path), path, error, check_loaded)
 
 
 def _record(outcome: str, message: str = "") -> None:

@@ -13,7 +13,7 @@ from hypothesis import example, given
 from hypothesis import strategies as st
 
 from drpose.geometry.calibration import load_cameras, packaged_h36m_cameras
-from fuzzing import assert_finite, check_contract, mutated, mutated_bytes
+from fuzzing import assert_finite, check_file_contract, mutated, mutated_bytes
 
 SEED = json.loads(packaged_h36m_cameras().read_text())
 
@@ -58,10 +58,7 @@ def _first_intrinsic(**change) -> bytes:
 @example(_first_intrinsic(focal_length=[1.7e308, 1.7e308]))  # f * 2 / w overflowed to inf
 @example(json.dumps({**SEED, "extrinsics": {}}).encode())  # no subject: loaded as no cameras
 def test_camera_files_load_or_name_the_file(raw) -> None:
-    with tempfile.TemporaryDirectory() as folder:
-        path = Path(folder) / "cameras.json"
-        path.write_bytes(raw)
-        check_contract(lambda: load_cameras(path), path, ValueError, _check)
+    check_file_contract(raw, "cameras.json", load_cameras, ValueError, _check)
 
 
 def test_unmutated_seed_loads() -> None:

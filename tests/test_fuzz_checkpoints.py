@@ -17,7 +17,7 @@ from hypothesis import strategies as st
 
 from conftest import TINY, compose
 from drpose.runner import load_drpose, to_dict
-from fuzzing import check_contract, json_junk
+from fuzzing import check_file_contract, json_junk
 
 SMALL = [*TINY, "predictor=mlp", "predictor.hidden=16", "predictor.stages=1", "refiner=sgct", "refiner.dim=8",
          "refiner.num_layers=1", "refiner.num_heads=2"]
@@ -142,10 +142,7 @@ def _flip(raw: bytes, rng: int) -> bytes:
 @example(("lightning", [("top", "kind", "other_kind", None)], False, 0))  # a predictor stage's checkpoint
 def test_checkpoints_load_or_name_the_file(seeds, recipe) -> None:
     raw = _case(seeds, recipe)
-    with tempfile.TemporaryDirectory() as folder:
-        path = Path(folder) / "refiner.ckpt"
-        path.write_bytes(raw)
-        check_contract(lambda: load_drpose(path), path, ValueError, _check)
+    check_file_contract(raw, "refiner.ckpt", load_drpose, ValueError, _check)
 
 
 def test_unmutated_seeds_load(seeds) -> None:

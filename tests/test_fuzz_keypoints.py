@@ -13,7 +13,7 @@ from hypothesis import example, given
 from hypothesis import strategies as st
 
 from drpose.inference import load_keypoints
-from fuzzing import assert_finite, check_contract, mutated, mutated_bytes
+from fuzzing import assert_finite, check_file_contract, mutated, mutated_bytes
 
 N = 4
 RNG = np.random.default_rng(0)
@@ -110,11 +110,8 @@ HUGER_WIDTH = json.dumps({**KEYPOINT_DICT, "width": 10**400}).encode()  # beyond
 @example((".json", HUGER_WIDTH, "auto", None, None))  # an integer no float holds
 def test_keypoint_files_load_or_name_the_file(case) -> None:
     suffix, raw, layout, width, height = case
-    with tempfile.TemporaryDirectory() as folder:
-        path = Path(folder) / f"keypoints{suffix}"
-        path.write_bytes(raw)
-        check_contract(lambda: load_keypoints(path, layout=layout, width=width, height=height), path,
-                       ValueError, _check)
+    check_file_contract(raw, f"keypoints{suffix}",
+                        lambda path: load_keypoints(path, layout=layout, width=width, height=height), ValueError, _check)
 
 
 def test_unmutated_seeds_load() -> None:

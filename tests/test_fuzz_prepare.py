@@ -18,7 +18,7 @@ from hypothesis import strategies as st
 
 from drpose.prepare.h36m import CdfError, read_pose_cdf
 from drpose.prepare.mpi3dhp import read_annotations
-from fuzzing import assert_finite, check_contract, mutated, mutated_bytes
+from fuzzing import assert_finite, check_file_contract, mutated, mutated_bytes
 
 h5py = pytest.importorskip("h5py")
 cdfwrite = pytest.importorskip("cdflib.cdfwrite")
@@ -204,10 +204,7 @@ def _check_cdf(pose) -> None:
 @example(mat_bytes({**MAT, "annot3": np.asarray([[b"ab"]])}))  # strings
 @example(mat_bytes(MAT).replace(b"valid_frame", b"\xf6alid_frame", 1))  # a non-UTF-8 name: was TypeError (seed 41)
 def test_3dhp_mat_reads_or_names_the_file(raw) -> None:
-    with tempfile.TemporaryDirectory() as folder:
-        path = Path(folder) / "annot_data.mat"
-        path.write_bytes(raw)
-        check_contract(lambda: read_annotations(path), path, ValueError, _check_3dhp)
+    check_file_contract(raw, "annot_data.mat", read_annotations, ValueError, _check_3dhp)
 
 
 @given(cdf_files())
@@ -217,10 +214,7 @@ def test_3dhp_mat_reads_or_names_the_file(raw) -> None:
 @example(with_field(cdf_bytes(CDF), MAX_REC, 2_400_000 - 1))  # 2.4 M records x 4,608 bytes: cdflib asked for 11 GB
 @example(with_field(cdf_bytes(CDF), Z_NUM_DIMS, 0x10000002))  # 2**28 + 2 dimensions: cdflib looped for minutes
 def test_h36m_cdf_reads_or_names_the_file(raw) -> None:
-    with tempfile.TemporaryDirectory() as folder:
-        path = Path(folder) / "Walking.cdf"
-        path.write_bytes(raw)
-        check_contract(lambda: read_pose_cdf_guarded(path), path, CdfError, _check_cdf)
+    check_file_contract(raw, "Walking.cdf", read_pose_cdf_guarded, CdfError, _check_cdf)
 
 
 def test_unmutated_seeds_read() -> None:
