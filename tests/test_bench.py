@@ -227,3 +227,14 @@ def test_report_names_every_measurement(quick_result: dict) -> None:
                   "export (ONNX", "beside a busy", "peak memory",
                   "top ops of one refiner pass"):
         assert label in text
+
+
+def test_data_choice_follows_the_checkpoints_dataset() -> None:
+    from drpose.bench.build import data_choice
+
+    cmu = {"_target_": "drpose.data.cmu.CMUDataModule", "keypoints": "gt"}
+    assert data_choice("auto", cmu) == ("cmu", {"keypoints": "gt"})  # its test poses and its 2D source
+    assert data_choice("auto", {"_target_": "drpose.data.synthetic.SyntheticDataModule"}) == ("synthetic", {})
+    assert data_choice("auto", {}) == ("synthetic", {})  # random weights
+    assert data_choice("synthetic", cmu) == ("synthetic", {})
+    assert data_choice("cmu", {}) == ("cmu", {})  # the cmu option's own 2D source

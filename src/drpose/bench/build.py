@@ -28,12 +28,12 @@ MODULE_KEYS = ("predictor", "refiner", "diffusion", "sampler", "optim", "stages"
 REAL_DATA_LIMIT = 8192
 
 
-def data_choice(args: argparse.Namespace) -> tuple[str, dict[str, Any]]:
+def data_choice(data: str, stored: dict[str, Any]) -> tuple[str, dict[str, Any]]:
     """(``conf/data`` option, overrides) of the benchmark's inputs: ``--data``, where ``auto`` takes the data a
-    ``--ckpt`` was trained on when that is CMU (its test poses, its 2D source) and the synthetic data otherwise."""
-    stored = load_drpose(args.ckpt)[1].get("data", {}) if args.ckpt is not None else {}
+    checkpoint was trained on (``stored``: its stored data config) when that is CMU (its test poses, its 2D
+    source) and the synthetic data otherwise."""
     trained_on_cmu = str(stored.get("_target_", "")).endswith("CMUDataModule")
-    choice = args.data if args.data != "auto" else ("cmu" if trained_on_cmu else "synthetic")
+    choice = data if data != "auto" else ("cmu" if trained_on_cmu else "synthetic")
     overrides = {"keypoints": stored["keypoints"]} if choice == "cmu" and trained_on_cmu else {}
     return choice, overrides
 
@@ -50,16 +50,19 @@ def compose_config(args: argparse.Namespace, data: str, data_overrides: dict[str
         return compose(config_name="train", overrides=overrides)
 
 
-def build_module(args: argparse.Namespace, cfg: DictConfig, device: torch.device) -> DRPoseModule:
-    """A DRPoseModule from ``--ckpt``, or with random weights (seeded by ``--seed``) from the composed config."""
-    if args.ckpt is not None:
-        module, _ = load_drpose(args.ckpt)
-        if module.refiner is None:
-            raise ValueError(f"--ckpt {args.ckpt}: a predictor-only checkpoint; the benchmark needs a refiner "
-                             "checkpoint (refiner.ckpt or a refiner-stage Lightning checkpoint)")
-        return module.to(device).eval()
+def load_trained(ckpt: Path) -> DRPoseModule:
+    """The DRPoseModule of a trained refiner checkpoint (``--ckpt``), in eval mode."""
+    module, _ = load_drpose(ckpt)
+    if module.refiner is None:
+        raise ValueError(f"--ckpt {ckpt}: a predictor-only checkpoint; the benchmark needs a refiner "
+                         "checkpoint (refiner.ckpt or a refiner-stage Lightning checkpoint)")
+    return module.eval()
+
+
+def random_module(args: argparse.Namespace, cfg: DictConfig) -> DRPoseModule:
+    """A DRPoseModule with random weights (seeded by ``--seed``) from the composed config, in eval mode."""
     torch.manual_seed(args.seed)
-    return drpose_module({k: OmegaConf.to_container(cfg[k], resolve=True) for k in MODULE_KEYS}).to(device).eval()
+    return drpose_module({k: OmegaConf.to_container(cfg[k], resolve=True) for k in MODULE_KEYS}).eval()
 
 
 def build_data(cfg: DictConfig) -> L.LightningDataModule:

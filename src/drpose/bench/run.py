@@ -10,7 +10,9 @@ from typing import Any
 
 import torch
 
-from drpose.bench.build import REAL_DATA_LIMIT, build_data, build_module, compose_config, data_choice, trainer_settings
+from drpose.bench.build import (
+    REAL_DATA_LIMIT, build_data, compose_config, data_choice, load_trained, random_module, trainer_settings,
+)
 from drpose.bench.contended_row import bench_contended
 from drpose.bench.eval_row import bench_eval
 from drpose.bench.export_row import bench_export
@@ -70,10 +72,11 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     memory = PeakMemory(device)
     load_before = os.getloadavg()
     mm = [matmul_gflops(dt, device, sizes.matmul_n, sizes.min_time) for dt in (torch.float32, torch.bfloat16)]
-    data, data_overrides = data_choice(args)
+    trained = load_trained(args.ckpt) if args.ckpt is not None else None  # loaded once
+    data, data_overrides = data_choice(args.data, trained.cfg.get("data", {}) if trained is not None else {})
     limit = sizes.data_limit if data == "synthetic" else min(sizes.data_limit or REAL_DATA_LIMIT, REAL_DATA_LIMIT)
     cfg = compose_config(args, data, {**data_overrides, "batch_size": sizes.train_batch, "limit": limit})
-    module = build_module(args, cfg, device)
+    module = (trained if trained is not None else random_module(args, cfg)).to(device)
     args.chunk_rows = args.chunk_rows or int(module.test_sampler["chunk_rows"])
     dm = build_data(cfg)
     test = {k: dm.dataset("test").tensors[k].to(device) for k in ("pose_2d", "pose_3d", "index")}
