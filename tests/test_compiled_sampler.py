@@ -75,3 +75,11 @@ def test_compiled_refine_equals_eager_up_to_fp32_rounding(sgct):
 def test_compile_must_be_a_bool(sgct):
     with pytest.raises(ValueError, match="compile must be true or false"):
         refine(sgct, torch.zeros(1, 17, 2), torch.zeros(1, 17, 3), GaussianDiffusion(), H=1, K=1, compile="yes")
+
+
+def test_compile_is_refused_for_a_refiner_without_a_compiled_slice():
+    def plain(y_t, y_bar, x, t):
+        return y_bar
+
+    with pytest.raises(ValueError, match="has no compiled row slice"):
+        refine(plain, torch.zeros(1, 17, 2), torch.zeros(1, 17, 3), GaussianDiffusion(), H=1, K=1, compile=True)

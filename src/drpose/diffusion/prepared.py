@@ -29,12 +29,14 @@ def weights_key(module: nn.Module) -> tuple:
 def prepared_refiner(refiner, precision: str, compile: bool):
     """The module ``refine`` calls: ``refiner`` itself (fp32, eager), or a cached bf16 and/or compiled copy.
 
-    bf16 applies to refiners with ``casts_inputs`` (their inputs follow the weights' dtype); compile to
-    refiners with ``compiles_slices``; a refiner with neither comes back unchanged.
+    bf16 applies to refiners with ``casts_inputs`` (their inputs follow the weights' dtype; others run under
+    autocast in ``refine``); compile needs a refiner with ``compiles_slices`` (SGCT), else it is refused.
     """
+    if compile and not (isinstance(refiner, nn.Module) and getattr(refiner, "compiles_slices", False)):
+        raise ValueError(f"sampler.compile=true: the refiner {type(refiner).__name__} has no compiled row slice "
+                         "(only SGCT refiners do); use sampler.compile=false")
     bf16 = precision == "bf16" and getattr(refiner, "casts_inputs", False)
-    compile = compile and getattr(refiner, "compiles_slices", False)
-    if not (bf16 or compile) or not isinstance(refiner, nn.Module):
+    if not (bf16 or compile):
         return refiner
     key = (precision if bf16 else "fp32", compile, weights_key(refiner))
     entries = _CACHE.setdefault(refiner, {})
