@@ -1,10 +1,12 @@
 # @package _global_
-# The real-motion benchmark (docs/results.md): CMU mocap, DC-GCT + SGCT + PRM, selected on the
-# validation clips of the training subjects; protocol = data.keypoints (detector | gt), one model each:
+# The real-motion benchmark (docs/results.md): CMU mocap, DC-GCT + SGCT + PRM, selected on a validation
+# person held out of training (CMU49, drpose.protocols.CMU_VAL_SUBJECTS: unseen person and motion, as the
+# test subjects are); protocol = data.keypoints (detector | gt), one model each:
 #   python train.py experiment=cmu data.keypoints=detector
 # Every 4th training frame (as the reference run of the public code), full-rate test set. 14 + 14 epochs
 # fill the public code's ~36 min training budget on 2 CPU cores (docs/results.md, "Time"); the epoch of
-# each stage is selected on the validation clips.
+# each stage is selected on the validation person. (Until round 3 validation was every 6th clip of all
+# training subjects: data.val_subjects=[] data.train_subjects=<all five>.)
 defaults:
   - override /data: cmu
   - override /predictor: dcgct
@@ -13,6 +15,8 @@ defaults:
 
 task_name: cmu
 data:
+  train_subjects: ${drpose_protocol:cmu_fit_subjects}
+  val_subjects: ${drpose_protocol:cmu_val_subjects}
   stride: 4
   test_stride: 1
 stages:
@@ -27,4 +31,4 @@ eval:
 calibration:
   H: 10
   K: [1, 10]
-  limit: 500
+  limit: 1000

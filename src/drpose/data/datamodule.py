@@ -9,6 +9,7 @@ import lightning as L
 from torch.utils.data import DataLoader
 
 from drpose.data.dataset import EpochShuffleSampler, PoseArrays, PoseDataset, collate_batch
+from drpose.data.validation import PoseDataError
 
 SPLITS = ("train", "val", "test")
 
@@ -40,6 +41,12 @@ class PoseDataModule(L.LightningDataModule):
         seed: int = 1,
     ) -> None:
         super().__init__()
+        named = {"train_subjects": list(train_subjects), "val_subjects": list(val_subjects),
+                 "test_subjects": list(test_subjects)}
+        for i, (a, sa) in enumerate(named.items()):
+            for b, sb in list(named.items())[i + 1:]:
+                if shared := sorted(set(sa) & set(sb)):
+                    raise PoseDataError(f"data.{a} and data.{b} share {shared}: a subject belongs to one split")
         self.train_subjects = list(train_subjects)
         self.val_subjects = list(val_subjects)
         self.test_subjects = list(test_subjects)
