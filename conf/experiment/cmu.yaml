@@ -21,9 +21,9 @@ data:
   test_stride: 1
 stages:
   predictor:
-    max_epochs: 14
+    max_epochs: 19
   refiner:
-    max_epochs: 14
+    max_epochs: 19
 eval:
   figures: 6
 # The spread's calibration for the multi-hypothesis evals (H=10, K=1 and K=10), fitted on validation
