@@ -50,6 +50,19 @@ def reprojected_pixels(arrays):
     return pixels(norm, arrays.resolution)
 
 
+def test_recipe_validates_on_a_held_out_person(tmp_path):
+    """experiment=cmu: CMU49 whole is the validation split and no frame of it is trained on; the other four
+    training subjects are trained on in full (every 4th frame); frame counts from the README and the file."""
+    cfg = compose("train", tmp_path, ["experiment=cmu", f"paths.shared_dir={SHARED}"])
+    dm = instantiate(cfg.data)
+    assert list(dm.val_subjects) == ["CMU49"] and "CMU49" not in dm.train_subjects
+    assert len(dm.load_split("val")) == 4 * FRAMES["CMU49"]
+    d3 = np.load(CMU / "data_3d_cmu.npz", allow_pickle=True)["positions_3d"].item()
+    trained = ("CMU35", "CMU02-cc", "CMU05-cc", "CMU06-cc")
+    # Every 4th frame of every clip of the four, seen by the four cameras.
+    assert len(dm.load_split("train")) == 4 * sum(-(-len(clip) // 4) for s in trained for clip in d3[s].values())
+
+
 def test_test_split_reprojects_onto_the_gt_2d_file(gt_module):
     test = gt_module.load_split("test")
     assert len(test) == 4 * (FRAMES["CMU01"] + FRAMES["CMU11"] + FRAMES["CMU01-cc"])  # 13,824 rows

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import zlib
 
 import numpy as np
@@ -317,6 +318,14 @@ def test_val_clips_held_out_of_training(files):
     with pytest.raises(PoseDataError, match="no validation split: set data.val_subjects or data.val_clip_every"):
         module(files[0].parent).load_split("val")
     assert len(module(files[0].parent, val_subjects=["S11"]).load_split("val")) == 4 * (5 + 6)
+
+
+def test_a_subject_in_two_splits_is_refused(files):
+    for kw, pair in [(dict(val_subjects=["S1"]), "train_subjects and data.val_subjects share ['S1']"),
+                     (dict(val_subjects=["S11", "S9"]), "val_subjects and data.test_subjects share ['S9']"),
+                     (dict(test_subjects=["S1", "S9"]), "train_subjects and data.test_subjects share ['S1']")]:
+        with pytest.raises(PoseDataError, match=re.escape(pair)):
+            module(files[0].parent, **kw)
 
 
 def test_flip_doubles_training_rows_and_strides(files):

@@ -3,7 +3,7 @@
 # person held out of training (CMU49, drpose.protocols.CMU_VAL_SUBJECTS: unseen person and motion, as the
 # test subjects are); protocol = data.keypoints (detector | gt), one model each:
 #   python train.py experiment=cmu data.keypoints=detector
-# Every 4th training frame (as the reference run of the public code), full-rate test set. 14 + 14 epochs
+# Every 4th training frame (as the reference run of the public code), full-rate test set. 19 + 19 epochs
 # fill the public code's ~36 min training budget on 2 CPU cores (docs/results.md, "Time"); the epoch of
 # each stage is selected on the validation person. (Until round 3 validation was every 6th clip of all
 # training subjects: data.val_subjects=[] data.train_subjects=<all five>.)
