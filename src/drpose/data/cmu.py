@@ -14,11 +14,12 @@ class CMUDataModule(VideoPoseDataModule):
     """CMU mocap seen by the Human3.6M cameras: 3D in mm, ``keypoints`` = ``detector`` or ``gt``.
 
     The README's split (:mod:`drpose.protocols`): train CMU35 CMU49 CMU02-cc CMU05-cc CMU06-cc, test CMU01
-    CMU11 CMU01-cc (unseen people and motions). Validation = every ``val_clip_every``-th clip (by name) of each
-    training subject, held out of training. The default 6 holds out 9 of the 71 training clips, 11% of
-    the frames (CMU35: Run 35_22, Walk 35_02, 35_08, 35_14, 35_31; CMU02-cc: Swordplay 02_08;
-    CMU05-cc: Dance 05_11; CMU06-cc: Dribble 06_07, 06_14; CMU49 has 3 clips and gives none), and
-    keeps every category in training. Never select or tune on the test subjects.
+    CMU11 CMU01-cc (unseen people and motions). Validation: ``val_subjects`` when set (the recipe
+    ``experiment=cmu`` holds out CMU49 whole and trains on the other four, :data:`drpose.protocols.CMU_VAL_SUBJECTS`),
+    otherwise every ``val_clip_every``-th clip (by name) of each training subject, held out of training: the
+    default 6 holds out 9 of the 71 training clips, 11% of the frames (CMU35: Run 35_22, Walk 35_02, 35_08,
+    35_14, 35_31; CMU02-cc: Swordplay 02_08; CMU05-cc: Dance 05_11; CMU06-cc: Dribble 06_07, 06_14; CMU49 has
+    3 clips and gives none). Never select or tune on the test subjects.
     """
 
     def __init__(
