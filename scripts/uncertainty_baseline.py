@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from drpose.calibrate import stored_scale
+from drpose.calibrate import stored_calibration
 from drpose.checkpoint import load_checkpoint
 from drpose.metrics.uncertainty import ause, spearman, summarize
 
@@ -40,10 +40,10 @@ def main(run: str, file_2d: str, ckpt: str | None = None) -> dict[str, float | s
     if ckpt is not None:
         results = json.loads((Path(run) / "results.json").read_text())
         sampler = {"K": results["K"], "H": results["H"]}
-        scale, note = stored_scale(load_checkpoint(ckpt).get("calibration"), sampler)
+        scale, radius_map, note = stored_calibration(load_checkpoint(ckpt).get("calibration"), sampler)
         if scale is None:
             raise SystemExit(f"{ckpt}: {note}")
-        res = summarize(torch.as_tensor(arrays["sigma"]), error, scale)
+        res = summarize(torch.as_tensor(arrays["sigma"]), error, scale, radius_map=radius_map)
         out.update({f"calibrated/{k}": v for k, v in res.items() if isinstance(v, float)})
         out["calibrated/calibration"] = note
     return out

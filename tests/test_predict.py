@@ -53,3 +53,20 @@ def test_batching_does_not_change_the_prediction(tmp_path, tiny_refiner_ckpt):
     (pieces, _), _, _ = run_predict(tmp_path / "b", tiny_refiner_ckpt, "batch_size=2")
     for key in ("pose_3d", "initial", "hypotheses", "root"):  # the sampler's noise is keyed by the frame index
         np.testing.assert_allclose(pieces[key], whole[key], atol=1e-3, err_msg=key)
+
+
+def test_uncertainty_applies_the_stored_scale_and_radius_map(tmp_path, tiny_refiner_ckpt):
+    """A hand-made K=2 calibration (scale 2, knots 0..4 evenly at levels 0..1): uncertainty = 2 x the
+    hypotheses' per-coordinate std, computed here from the written hypotheses; radius90 = 3.6 x that."""
+    from drpose.calibrate import store_calibration
+
+    entry = {"kind": "hand", "scale": [2.0] * 16, "radius_map": np.linspace(0, 4, 201).tolist(), "H": 2, "K": 2,
+             "method": "ddim", "eta": 1.0, "split": "val", "n_poses": 1, "folds": 2, "heldout": {}}
+    ckpt = store_calibration(tiny_refiner_ckpt, tmp_path / "calibrated.ckpt", {"K2": entry})
+    (out, _), _, _ = run_predict(tmp_path / "run", ckpt)
+    hyps = out["hypotheses"].astype(np.float64)  # (N, 2, 17, 3) mm
+    std = np.sqrt(((hyps - hyps.mean(1, keepdims=True)) ** 2).sum(axis=(1, 3)) / 3)  # H - 1 = 1
+    want = 2.0 * std
+    want[:, 0] = 0.0  # the root has no uncertainty
+    np.testing.assert_allclose(out["uncertainty"], want, rtol=1e-4, atol=1e-3)
+    np.testing.assert_allclose(out["uncertainty_radius90"], 3.6 * want, rtol=1e-4, atol=1e-3)

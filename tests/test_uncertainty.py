@@ -10,13 +10,22 @@ import pytest
 import torch
 from scipy import stats
 
-from drpose.metrics.calibration import choose_calibration, fit_global_ml, fit_per_joint_ml, heldout_scores
+from drpose.metrics.calibration import (
+    choose_calibration,
+    fit,
+    fit_global_ece,
+    fit_global_ml,
+    fit_per_joint_ml,
+    heldout_scores,
+)
 from drpose.metrics.uncertainty import (
     ause,
     chi3_cdf,
+    error_radius,
     expected_calibration_error,
     hypothesis_sigma,
     pit,
+    radius_map_cdf,
     rankdata,
     sparsification,
     spearman,
@@ -143,7 +152,7 @@ def test_summarize_baselines_and_pose_spearman():
 def test_calibration_entry_records_the_sampler_method_and_warns_on_a_mismatch(caplog):
     import logging
 
-    from drpose.calibrate import fit_entry, stored_scale
+    from drpose.calibrate import fit_entry, stored_calibration
 
     g = torch.Generator().manual_seed(3)
     sigma = torch.rand(40, 16, generator=g, dtype=torch.float64) + 0.5
@@ -151,11 +160,41 @@ def test_calibration_entry_records_the_sampler_method_and_warns_on_a_mismatch(ca
     entry = fit_entry(arrays, {"H": 10, "K": 1, "method": "ddim", "eta": 1.0}, "val")
     assert entry["method"] == "ddim" and "sampler" not in entry
     with caplog.at_level(logging.WARNING, logger="drpose"):
-        stored_scale({"K1": entry}, {"H": 10, "K": 1, "method": "ddim", "eta": 1.0})
+        stored_calibration({"K1": entry}, {"H": 10, "K": 1, "method": "ddim", "eta": 1.0})
         assert not caplog.records
-        stored_scale({"K1": entry}, {"H": 10, "K": 1, "method": "other", "eta": 1.0})
+        stored_calibration({"K1": entry}, {"H": 10, "K": 1, "method": "other", "eta": 1.0})
         assert "method=ddim" in caplog.text
         caplog.clear()
         old = {k: v for k, v in entry.items() if k != "method"}  # written before the rename: nothing to compare
-        stored_scale({"K1": old}, {"H": 10, "K": 1, "method": "ddim", "eta": 1.0})
+        stored_calibration({"K1": old}, {"H": 10, "K": 1, "method": "ddim", "eta": 1.0})
         assert not caplog.records
+
+
+def test_radius_map_cdf_and_radius_by_hand():
+    knots = torch.tensor([0.0, 1.0, 3.0, 3.0, 4.0], dtype=torch.float64)  # levels 0, 1/4, 1/2, 3/4, 1
+    r = torch.tensor([0.0, 0.5, 1.0, 2.0, 2.9999, 3.0, 3.5, 4.0, 9.0], dtype=torch.float64)
+    # Linear between knots; at the repeated knot 3 the CDF jumps from 1/2 to 3/4; 1 from the last knot on.
+    np.testing.assert_allclose(radius_map_cdf(r, knots).numpy(),
+                               [0, 0.125, 0.25, 0.375, 0.5, 0.75, 0.875, 1, 1], atol=1e-4)
+    sigma = torch.tensor([10.0, 20.0], dtype=torch.float64)
+    np.testing.assert_allclose(error_radius(sigma, 0.375, knots).numpy(), [20.0, 40.0])
+    np.testing.assert_allclose(error_radius(sigma, 0.9).numpy(), sigma.numpy() * stats.chi(3).ppf(0.9), rtol=1e-9)
+    for bad in ([1.0, 2.0], [0.0, 2.0, 1.0], [0.0, float("nan")]):
+        with pytest.raises(ValueError, match="radius map"):
+            radius_map_cdf(r, torch.tensor(bad))
+
+
+def test_radius_map_calibrates_a_spread_no_gaussian_scale_can():
+    """A spread that misjudges each joint by a random factor (log-normal, sd 0.8): err / sigma is far wider
+    than chi-3, so even the best scale leaves a large ECE; the map fitted on one half calibrates the other."""
+    sigma, error = gaussian_joints(8000, 16, seed=7)
+    g = torch.Generator().manual_seed(8)
+    reported = sigma * torch.exp(0.8 * torch.randn(sigma.shape, generator=g, dtype=torch.float64))
+    fit_rows, new_rows = slice(0, 4000), slice(4000, None)
+    best = fit_global_ece(reported[new_rows], error[new_rows])  # the best scale, even fitted on the new rows
+    assert float(expected_calibration_error(pit(error[new_rows], reported[new_rows] * best))) > 0.05
+    scale, radius_map = fit("global_ml+map", reported[fit_rows], error[fit_rows])
+    res = summarize(reported[new_rows], error[new_rows], scale, radius_map=radius_map)
+    assert res["ece"] < 0.01  # sampling noise of 64,000 joints and of the 200 knots
+    chosen = choose_calibration(reported, error)
+    assert chosen["kind"].endswith("+map") and len(chosen["radius_map"]) == 201

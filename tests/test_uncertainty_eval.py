@@ -44,13 +44,17 @@ def test_train_stores_calibration_and_eval_applies_it(tmp_path):
     arrays = np.load(run / "uncertainty.npz")
     n = res["n_samples"]
     assert arrays["sigma"].shape == arrays["error"].shape == (n, 16)
-    # The stored numbers recomputed by hand from the saved arrays (scipy's Spearman, chi-3 CDF).
+    # The stored numbers recomputed by hand from the saved arrays (scipy's Spearman, the chi-3 CDF or
+    # numpy's linear interpolation of the stored radius map).
     from scipy import stats
 
     cal = arrays["sigma"] * arrays["scale"]
     assert res["uncertainty/spearman_joint"] == pytest.approx(
         stats.spearmanr(cal.ravel(), arrays["error"].ravel()).statistic, abs=1e-9)
-    u = stats.chi(3).cdf(arrays["error"] / cal)
+    knots = res["uncertainty/radius_map"]
+    assert knots == stored["K2"].get("radius_map")
+    r = arrays["error"] / cal
+    u = stats.chi(3).cdf(r) if knots is None else np.interp(r, knots, np.linspace(0, 1, len(knots)))
     ece = np.mean([abs((u <= p).mean() - p) for p in np.arange(1, 100) / 100])
     assert res["uncertainty/ece"] == pytest.approx(ece, abs=1e-9)
 

@@ -4,8 +4,9 @@ and its storage in ``refiner.ckpt`` (docs/uncertainty.md).
 
 A checkpoint's ``calibration`` is ``{"K<K>": entry}``, one entry per number of sampling steps K (the
 spread grows with K), each of plain floats, ints, strings and lists (loads with ``weights_only=True``):
-``kind``, ``scale`` (one float per non-root joint), ``H``, ``K``, ``sampler``, ``eta``, ``split``,
-``n_poses``, ``folds`` and ``heldout`` (held-out validation ECE and NLL of every candidate fit).
+``kind``, ``scale`` (one float per non-root joint), ``radius_map`` (the knots of the error shape, or None
+for chi-3; absent in entries written before it existed), ``H``, ``K``, ``method``, ``eta``, ``split``,
+``n_poses``, ``folds`` and ``heldout`` (held-out validation ECE, and NLL, of every candidate fit).
 """
 
 from __future__ import annotations
@@ -22,47 +23,55 @@ from drpose.checkpoint import load_checkpoint, save_checkpoint
 from drpose.io import atomic_write_npz
 from drpose.loading import load_drpose
 from drpose.metrics.calibration import choose_calibration
-from drpose.metrics.uncertainty import hypothesis_sigma, summarize
+from drpose.metrics.uncertainty import error_radius, hypothesis_sigma, summarize
 from drpose.trainers import evaluation_pass
 
 log = logging.getLogger("drpose")
 CALIBRATE_MODES = ("stored", "fit", "none")
-DEFINITION = ("isotropic 3D Gaussian per non-root joint centred on j_agg, sigma = scale x unbiased per-coordinate "
-              "std of the H hypotheses around their mean; ECE: quantile calibration over p = 0.01..0.99 (chi-3 PIT)")
+DEFINITION = ("per non-root joint, a distribution of the error radius around j_agg of scale sigma = scale x unbiased "
+              "per-coordinate std of the H hypotheses around their mean: isotropic 3D Gaussian (chi-3 radius), or with "
+              "a radius map the validation quantiles of err / sigma; ECE: quantile calibration over p = 0.01..0.99 of the PIT")
+RADIUS_P = 0.9  # predict.py's uncertainty_radius90: the radius that holds the truth with probability 0.9
 
 
 def entry_key(sampler: dict[str, Any]) -> str:
     return f"K{int(sampler['K'])}"
 
 
-def stored_scale(calibration: dict[str, Any] | None, sampler: dict[str, Any]) -> tuple[torch.Tensor | None, str]:
-    """The stored (J-1,) scale for the sampler's K and a description, or (None, why there is none)."""
+def stored_calibration(calibration: dict[str, Any] | None, sampler: dict[str, Any]
+                       ) -> tuple[torch.Tensor | None, torch.Tensor | None, str]:
+    """The stored (J-1,) scale and radius map (None: chi-3) for the sampler's K and a description, or
+    (None, None, why there is none)."""
     key = entry_key(sampler)
     if not calibration:
-        return None, "none: the checkpoint stores no calibration (scale 1)"
+        return None, None, "none: the checkpoint stores no calibration (scale 1)"
     entry = calibration.get(key)
     if entry is None:
-        return None, f"none: the checkpoint stores calibrations for {sorted(calibration)}, not {key} (scale 1)"
+        return None, None, f"none: the checkpoint stores calibrations for {sorted(calibration)}, not {key} (scale 1)"
     for name in ("H", "method", "eta"):  # entries written before the sampler.method rename lack "method"
         if name in sampler and name in entry and entry[name] != sampler[name]:
             log.warning("calibration %s was fitted with %s=%s, this eval uses %s=%s", key, name, entry.get(name), name, sampler[name])
+    radius_map = entry.get("radius_map")
     return (torch.tensor(entry["scale"], dtype=torch.float64),
+            None if radius_map is None else torch.tensor(radius_map, dtype=torch.float64),
             f"{entry['kind']} fitted on {entry['n_poses']} {entry['split']} poses at H={entry['H']}, K={entry['K']}")
 
 
 def joint_uncertainty(hyps: torch.Tensor, calibration: dict[str, Any] | None, sampler: dict[str, Any],
-                      root: int = 0) -> torch.Tensor:
-    """Calibrated per-joint uncertainty (B, J) of hypotheses (B, H >= 2, J, 3), in their units: the stored
-    scale for the sampler's K times the hypotheses' sigma (scale 1 and a warning without one; root: 0)."""
+                      root: int = 0) -> tuple[torch.Tensor, torch.Tensor]:
+    """Calibrated per-joint uncertainty of hypotheses (B, H >= 2, J, 3), in their units: (sigma, radius90), each
+    (B, J): the stored scale for the sampler's K times the hypotheses' sigma, and the radius of the ball that
+    holds the truth with probability 0.9 under the stored shape (scale 1, chi-3 and a warning without a
+    calibration; root: 0)."""
     sigma = hypothesis_sigma(hyps)  # (B, J)
-    scale, note = stored_scale(calibration, sampler)
+    scale, radius_map, note = stored_calibration(calibration, sampler)
     if scale is None:
         log.warning("uncertainty is the raw spread: %s", note)
-        return sigma
+        scale = torch.ones(sigma.shape[1] - 1, dtype=torch.float64)
     joints = [j for j in range(sigma.shape[1]) if j != root]
     out = torch.zeros_like(sigma)
     out[:, joints] = sigma[:, joints] * scale.to(sigma)
-    return out
+    return out, error_radius(out, RADIUS_P, radius_map)
 
 
 def fit_entry(arrays: dict[str, torch.Tensor], sampler: dict[str, Any], split: str) -> dict[str, Any]:
@@ -114,22 +123,24 @@ def uncertainty_results(evaluator: Any, calibration: dict[str, Any] | None, cfg:
         if split != "val":
             raise ValueError(f"eval.calibrate=fit fits on the validation split only: add eval.split=val (got {split})")
         entry = fit_entry(arrays, sampler, split)
-        scale, note = torch.tensor(entry["scale"], dtype=torch.float64), f"{entry['kind']} fitted on these poses (in-sample)"
+        scale, radius_map, _ = stored_calibration({entry_key(sampler): entry}, sampler)
+        note = f"{entry['kind']} fitted on these poses (in-sample)"
         out["uncertainty/fit"] = entry
         if is_zero and checkpoint is not None:
             dst = store_calibration(checkpoint, Path(run_dir) / "checkpoints" / "refiner" / "refiner.ckpt", {entry_key(sampler): entry})
             out["uncertainty/calibrated_checkpoint"] = str(dst)
             log.info("calibration %s (%s) stored in %s", entry_key(sampler), entry["kind"], dst)
     elif mode == "stored":
-        scale, note = stored_scale(calibration, sampler)
+        scale, radius_map, note = stored_calibration(calibration, sampler)
         if scale is None:
             log.warning("uncertainty: %s, so uncertainty/ece equals uncertainty/ece_raw", note)
     else:
-        scale, note = None, "none: eval.calibrate=none (scale 1)"
+        scale, radius_map, note = None, None, "none: eval.calibrate=none (scale 1)"
     res = summarize(arrays["sigma"], arrays["error"], 1.0 if scale is None else scale,
-                    baselines={"root_distance": arrays["root_distance"]})
+                    baselines={"root_distance": arrays["root_distance"]}, radius_map=radius_map)
     out.update({f"uncertainty/{k}": v for k, v in res.items() if isinstance(v, float)})
     out["uncertainty/scale"] = None if scale is None else [float(s) for s in scale]
+    out["uncertainty/radius_map"] = None if radius_map is None else [float(q) for q in radius_map]
     out["uncertainty/calibration"] = note
     out["uncertainty/definition"] = DEFINITION
     if is_zero:

@@ -5,8 +5,9 @@ Photos, videos and folders of images go through the 2D detector (BlazePose, :mod
 are. Output ``.npz`` (camera frame, millimetres, root-relative, Human3.6M-17 order in ``joint_names``), one
 entry per input frame: ``pose_3d`` (N, 17, 3) the refined pose, ``initial`` (N, 17, 3) the predictor's,
 ``hypotheses`` (N, H, 17, 3), ``spread`` (N, 17) mean distance of the hypotheses from their mean per joint
-(mm; 0 for H = 1), ``uncertainty`` (N, 17, only for H >= 2) the calibrated per-joint sigma in mm
-(docs/uncertainty.md), ``root`` (N, 3) the estimated camera-frame root (mm), ``valid`` (N,) and ``missing``
+(mm; 0 for H = 1), ``uncertainty`` (N, 17, only for H >= 2) the calibrated per-joint sigma in mm and
+``uncertainty_radius90`` (N, 17) the radius (mm) that holds the true joint with probability 0.9 under the
+calibration (docs/uncertainty.md), ``root`` (N, 3) the estimated camera-frame root (mm), ``valid`` (N,) and ``missing``
 (N, 17) from the missing-keypoint policy (docs/keypoints.md): invalid frames (no person found, too many
 missing joints) are still predicted, but flagged. ``keypoints_2d`` (N, 17, 2) pixels and ``scores`` (N, 17)
 are the 2D input in H36M-17 order before filling, ``image_size`` (N, 2) width and height, ``fps`` () the
@@ -186,7 +187,8 @@ def predict(cfg: DictConfig) -> tuple[dict[str, np.ndarray], dict[str, float]]:
         "crop_origin": framing.origin.astype(np.float32), "crop_size": framing.size.astype(np.float32),
     }
     if hyps.shape[1] >= 2:  # the checkpoint's calibration for this K applied to the spread (docs/uncertainty.md)
-        out["uncertainty"] = mm(joint_uncertainty(hyps, module.calibration, OmegaConf.to_container(cfg.sampler, resolve=True)))
+        sigma, radius90 = joint_uncertainty(hyps, module.calibration, OmegaConf.to_container(cfg.sampler, resolve=True))
+        out["uncertainty"], out["uncertainty_radius90"] = mm(sigma), mm(radius90)
     if inp.detections is not None:
         det = inp.detections
         out |= {"detected": det.detected, "landmarks_33": det.landmarks.astype(np.float32),

@@ -1,14 +1,21 @@
-"""Calibration of the hypotheses' spread: a scale s on sigma (global or per joint), fitted on validation.
+"""Calibration of the hypotheses' spread, fitted on validation: a scale s on sigma (global or per joint),
+optionally followed by a radius map (the shape of the error distribution).
 
-The predictive distribution is the isotropic Gaussian of :mod:`drpose.metrics.uncertainty` with sigma
-``s * sigma``. Two fits, each global (one s) or per joint (one s_j per joint):
+The predictive distribution is that of :mod:`drpose.metrics.uncertainty` with sigma ``s * sigma``. Two
+fits of the scale, each global (one s) or per joint (one s_j per joint):
 
 - ``*_ml``: maximum likelihood, closed form ``s^2 = mean(err^2 / (3 sigma^2))`` over the pooled joints;
 - ``*_ece``: the s of a log-spaced grid (x1.01 steps over 1e-2 .. 1e3) with the lowest quantile-
-  calibration ECE (Kuleshov et al. 2018 recalibrate to the same criterion, with an isotonic map).
+  calibration ECE of the Gaussian.
 
-:func:`choose_calibration` picks one of the four by the ECE on held-out validation folds (contiguous
-blocks of rows, so neighbouring frames of a clip stay in one fold), then refits it on all rows.
+Each of the four comes with the chi-3 shape or with a radius map (kind ``<scale>+map``): the quantiles of
+``err / (s sigma)`` at :data:`MAP_KNOTS` levels on the validation joints, which makes the calibration
+exact on them whatever the shape (Kuleshov et al. 2018 recalibrate the same way, with an isotonic map).
+A Gaussian cannot be calibrated when the ratio err / sigma is spread wider than chi-3 (a spread that
+ranks errors imperfectly): on CMU the best scale, fitted on the test joints themselves, leaves an ECE of
+0.08 (docs/results.md). :func:`choose_calibration` picks one of the eight by the per-joint ECE on held-out
+validation folds (contiguous blocks of rows, so neighbouring frames of a clip stay in one fold), then
+refits it on all rows.
 """
 
 from __future__ import annotations
@@ -21,12 +28,13 @@ import torch
 from drpose.metrics.uncertainty import (
     CONFIDENCE_LEVELS,
     MIN_SIGMA_MM,
-    chi3_cdf,
+    chi3_quantile,
     expected_calibration_error,
     gaussian_nll,
     pit,
 )
 
+MAP_KNOTS = 200  # a radius map has knots at levels 0, 1/200, ..., 1
 SCALE_GRID = torch.logspace(-2, 3, 1158, dtype=torch.float64)  # ratio 1.01 between neighbours
 
 
@@ -50,16 +58,6 @@ def fit_per_joint_ml(sigma: torch.Tensor, error: torch.Tensor) -> torch.Tensor:
     """Maximum-likelihood scale per joint: sqrt(mean over poses of err^2 / (3 sigma^2)): (J,)."""
     _check(sigma, error)
     return (_ratio2(sigma, error).mean(0) / 3).sqrt()
-
-
-def chi3_quantile(p: torch.Tensor) -> torch.Tensor:
-    """Inverse of :func:`~drpose.metrics.uncertainty.chi3_cdf` for p in (0, 1), by bisection (float64)."""
-    lo, hi = torch.zeros_like(p, dtype=torch.float64), torch.full_like(p, 12.0, dtype=torch.float64)
-    for _ in range(60):
-        mid = (lo + hi) / 2
-        below = chi3_cdf(mid) < p
-        lo, hi = torch.where(below, mid, lo), torch.where(below, hi, mid)
-    return (lo + hi) / 2
 
 
 def _best_on_grid(sigma: torch.Tensor, error: torch.Tensor) -> torch.Tensor:
@@ -97,34 +95,65 @@ CALIBRATORS: dict[str, Callable[[torch.Tensor, torch.Tensor], torch.Tensor]] = {
 }
 
 
+def fit_radius_map(sigma: torch.Tensor, error: torch.Tensor, scale: torch.Tensor, knots: int = MAP_KNOTS) -> torch.Tensor:
+    """Quantiles (knots + 1,) of r = err / (scale sigma) over all joints at levels 0, 1/knots, ..., 1, with
+    the first knot 0 (:func:`~drpose.metrics.uncertainty.radius_map_cdf` reads them)."""
+    _check(sigma, error)
+    r = (error.to(torch.float64) / (sigma.to(torch.float64) * scale.to(torch.float64)).clamp_min(MIN_SIGMA_MM)).flatten()
+    q = torch.quantile(r, torch.linspace(0, 1, knots + 1, dtype=torch.float64))
+    q[0] = 0.0
+    return q.cummax(0).values
+
+
+def fit(kind: str, sigma: torch.Tensor, error: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None]:
+    """The (J,) scale and the radius map (None for the chi-3 shape) of calibration ``kind`` on these joints."""
+    name, _, shape = kind.partition("+")
+    if name not in CALIBRATORS or shape not in ("", "map"):
+        raise ValueError(f"unknown calibration kind {kind!r}; expected one of {KINDS}")
+    scale = CALIBRATORS[name](sigma, error)
+    return scale, (fit_radius_map(sigma, error, scale) if shape == "map" else None)
+
+
+KINDS = tuple(k for name in CALIBRATORS for k in (name, f"{name}+map"))
+
+
 def heldout_scores(sigma: torch.Tensor, error: torch.Tensor, folds: int = 2) -> dict[str, dict[str, float]]:
-    """Per calibrator: mean ECE and mean NLL (per joint, nats, mm units) on each held-out contiguous fold."""
+    """Per calibration kind, means over held-out contiguous folds: ``ece`` (all joints pooled), ``ece_joint``
+    (the mean of each joint's own ECE) and, for chi-3 shapes, ``nll`` (Gaussian NLL per joint, nats, mm units).
+
+    ``ece_joint`` is the selection criterion: a pooled ECE cannot see one map calibrating joints that are
+    over- and under-confident in turn."""
     _check(sigma, error)
     n = sigma.shape[0]
     if folds < 2 or n < folds:
         raise ValueError(f"heldout_scores: need 2 <= folds <= rows, got folds={folds} for {n} rows")
     bounds = torch.linspace(0, n, folds + 1).round().long().tolist()
     scores: dict[str, dict[str, float]] = {}
-    for name, fit in CALIBRATORS.items():
-        ece = nll = 0.0
+    for kind in KINDS:
+        ece = ece_joint = nll = 0.0
         for k in range(folds):
             test = torch.zeros(n, dtype=torch.bool)
             test[bounds[k] : bounds[k + 1]] = True
-            scale = fit(sigma[~test], error[~test])  # (J,)
+            scale, radius_map = fit(kind, sigma[~test], error[~test])
             cal = sigma[test].to(torch.float64) * scale
-            ece += float(expected_calibration_error(pit(error[test], cal))) / folds
-            nll += float(gaussian_nll(error[test].to(torch.float64), cal).mean()) / folds
-        scores[name] = {"ece": ece, "nll": nll}
+            u = pit(error[test], cal, radius_map)  # (n_k, J)
+            ece += float(expected_calibration_error(u)) / folds
+            ece_joint += sum(float(expected_calibration_error(u[:, j])) for j in range(u.shape[1])) / u.shape[1] / folds
+            if radius_map is None:
+                nll += float(gaussian_nll(error[test].to(torch.float64), cal).mean()) / folds
+        scores[kind] = {"ece": ece, "ece_joint": ece_joint, **({} if radius_map is not None else {"nll": nll})}
     return scores
 
 
 def choose_calibration(sigma: torch.Tensor, error: torch.Tensor, folds: int = 2) -> dict[str, Any]:
-    """The calibrator with the lowest held-out ECE, refitted on all rows (plain floats and lists).
+    """The calibration kind with the lowest held-out per-joint ECE, refitted on all rows (plain floats and lists).
 
-    Returns ``kind``, ``scale`` (J floats), ``heldout`` ({kind: {"ece", "nll"}}) and ``n_poses``.
+    Returns ``kind``, ``scale`` (J floats), ``radius_map`` (MAP_KNOTS + 1 floats, or None for the chi-3
+    shape), ``heldout`` ({kind: {"ece", "ece_joint"[, "nll"]}}), ``folds`` and ``n_poses``.
     """
     scores = heldout_scores(sigma, error, folds)
-    kind = min(scores, key=lambda k: scores[k]["ece"])
-    scale = CALIBRATORS[kind](sigma, error)
-    return {"kind": kind, "scale": [float(v) for v in scale], "heldout": scores, "folds": folds,
-            "n_poses": int(sigma.shape[0])}
+    kind = min(scores, key=lambda k: scores[k]["ece_joint"])
+    scale, radius_map = fit(kind, sigma, error)
+    return {"kind": kind, "scale": [float(v) for v in scale],
+            "radius_map": None if radius_map is None else [float(v) for v in radius_map],
+            "heldout": scores, "folds": folds, "n_poses": int(sigma.shape[0])}

@@ -11,6 +11,14 @@ ground truth. Quantile calibration (Kuleshov et al. 2018, "Accurate uncertaintie
 using calibrated regression"; used for pose by Pierzchlewicz et al. 2022, arXiv 2210.11179) compares,
 for each level p of a fixed grid, the observed share of joints with ``u <= p`` with p; the ECE is the
 mean absolute gap. Because u is continuous, the grid does not depend on H.
+
+A calibration may replace the chi-3 shape by a **radius map**: the quantiles ``q_0 = 0 <= q_1 <= ... <= q_K``
+of the normalised error ``r = err / (s sigma)`` at levels ``k / K`` on the validation split. Then
+``u = G(r)``, with G the piecewise-linear interpolation of the levels over the knots (0 below, 1 beyond
+``q_K``): Kuleshov et al.'s recalibration map, learnt on the normalised radius, which is also split
+conformal prediction with the normalised score ``r`` (Papadopoulos et al. 2008; Lei et al. 2018): if the
+validation and test joints are exchangeable, the ball of radius ``s sigma q_k`` holds the truth with
+probability ``k / K`` up to the knots' sampling error.
 """
 
 from __future__ import annotations
@@ -47,9 +55,53 @@ def chi3_cdf(r: torch.Tensor) -> torch.Tensor:
     return torch.erf(r / math.sqrt(2.0)) - math.sqrt(2.0 / math.pi) * r * torch.exp(-0.5 * r * r)
 
 
-def pit(error: torch.Tensor, sigma: torch.Tensor) -> torch.Tensor:
-    """Probability integral transform of each joint's error radius under N(pose, sigma^2 I_3): in [0, 1]."""
-    return chi3_cdf(error / sigma.clamp_min(MIN_SIGMA_MM))
+def chi3_quantile(p: torch.Tensor) -> torch.Tensor:
+    """Inverse of :func:`chi3_cdf` for p in (0, 1), by bisection (float64)."""
+    lo, hi = torch.zeros_like(p, dtype=torch.float64), torch.full_like(p, 12.0, dtype=torch.float64)
+    for _ in range(60):
+        mid = (lo + hi) / 2
+        below = chi3_cdf(mid) < p
+        lo, hi = torch.where(below, mid, lo), torch.where(below, hi, mid)
+    return (lo + hi) / 2
+
+
+def _check_map(radius_map: torch.Tensor) -> torch.Tensor:
+    q = torch.as_tensor(radius_map, dtype=torch.float64)
+    if q.ndim != 1 or q.numel() < 2 or not bool(torch.isfinite(q).all()) or float(q[0]) != 0.0 \
+            or bool((q[1:] < q[:-1]).any()):
+        raise ValueError("radius map: expected >= 2 finite, non-decreasing knots starting at 0")
+    return q
+
+
+def radius_map_cdf(r: torch.Tensor, radius_map: torch.Tensor) -> torch.Tensor:
+    """G(r): the levels k / K interpolated linearly over the knots q_0..q_K of ``radius_map`` (0 below, 1 beyond)."""
+    q = _check_map(radius_map).to(r.device)
+    k = q.numel() - 1
+    r = r.to(torch.float64).clamp_min(0)
+    hi = torch.searchsorted(q, r.contiguous(), right=True).clamp(1, k)  # first knot > r (k beyond the last)
+    q0, q1 = q[hi - 1], q[hi]
+    frac = torch.where(q1 > q0, (r - q0) / (q1 - q0).clamp_min(1e-300), torch.ones_like(r))
+    return ((hi - 1 + frac.clamp(0, 1)) / k).clamp(0, 1)
+
+
+def pit(error: torch.Tensor, sigma: torch.Tensor, radius_map: torch.Tensor | None = None) -> torch.Tensor:
+    """Probability integral transform of each joint's error radius: F_chi3(err / sigma) under N(pose, sigma^2 I_3),
+    or G(err / sigma) with a radius map. In [0, 1]."""
+    r = error / sigma.clamp_min(MIN_SIGMA_MM)
+    return chi3_cdf(r) if radius_map is None else radius_map_cdf(r, radius_map)
+
+
+def error_radius(sigma: torch.Tensor, p: float, radius_map: torch.Tensor | None = None) -> torch.Tensor:
+    """The radius of the ball that holds the truth with probability p (0 < p < 1): sigma x F_chi3^-1(p), or
+    sigma x G^-1(p) with a radius map."""
+    if not 0.0 < p < 1.0:
+        raise ValueError(f"error_radius: p must lie in (0, 1), got {p}")
+    if radius_map is None:
+        return sigma * float(chi3_quantile(torch.tensor(p, dtype=torch.float64)))
+    q = _check_map(radius_map)
+    k = q.numel() - 1
+    i = min(int(p * k), k - 1)
+    return sigma * float(q[i] + (p * k - i) * (q[i + 1] - q[i]))
 
 
 def reliability(u: torch.Tensor, levels: tuple[float, ...] = CONFIDENCE_LEVELS) -> torch.Tensor:
@@ -140,10 +192,11 @@ def ause(error: torch.Tensor, uncertainty: torch.Tensor, steps: int = SPARSIFICA
 
 
 def summarize(sigma: torch.Tensor, error: torch.Tensor, scale: torch.Tensor | float = 1.0,
-              baselines: dict[str, torch.Tensor] | None = None) -> dict[str, Any]:
+              baselines: dict[str, torch.Tensor] | None = None,
+              radius_map: torch.Tensor | None = None) -> dict[str, Any]:
     """Every uncertainty number of joints (N, J) with spread ``sigma`` and error (same units).
 
-    ``scale`` (float or (J,)) is the calibration. Scalars: ``spearman_joint`` (calibrated uncertainty vs
+    ``scale`` (float or (J,)) and ``radius_map`` (None: the chi-3 shape) are the calibration. Scalars: ``spearman_joint`` (calibrated uncertainty vs
     error over all joints), ``spearman_joint_raw``, ``spearman_pose`` (per pose: mean uncertainty vs mean
     error), ``ece_raw``, ``ece``, ``ause`` (calibrated uncertainty), ``mean_sigma_raw``, ``mean_sigma``,
     ``mean_error``; ``baseline/<name>/spearman_joint`` and ``.../ause`` for each (N, J) baseline. Curves
@@ -156,7 +209,7 @@ def summarize(sigma: torch.Tensor, error: torch.Tensor, scale: torch.Tensor | fl
     if s.ndim not in (0, 1) or (s.ndim == 1 and s.shape[0] != sigma.shape[1]):
         raise ValueError(f"summarize: scale must be a float or ({sigma.shape[1]},), got shape {tuple(s.shape)}")
     calibrated = sigma * s  # (N, J)
-    u_raw, u_cal = pit(error, sigma), pit(error, calibrated)
+    u_raw, u_cal = pit(error, sigma), pit(error, calibrated, radius_map)
     sp = sparsification(error, calibrated)
     out: dict[str, Any] = {
         "spearman_joint": float(spearman(calibrated, error)),
