@@ -98,6 +98,11 @@ def test_eval_on_the_validation_split(tmp_path):
         pred = module.eval().initial(x)
     by_hand = float(((pred - pred[:, :1]) - (y - y[:, :1])).norm(dim=-1).mean()) * 1000.0
     assert res["initial/mpjpe_framewise"] == pytest.approx(by_hand, rel=1e-5)
+    # Another validation split than the one the checkpoint was trained with may hold training frames: refused.
+    from drpose.errors import UserError
+
+    with pytest.raises(UserError, match=r"eval.split=val: .*val_clip_every=2.* trained with \(val_clip_every=0"):
+        evaluate(compose("eval", tmp_path / "e2", [*base, "eval.split=val", "data.val_clip_every=2"]))
     assert res["initial/mpjpe_framewise"] != pytest.approx(train_results["initial/mpjpe_framewise"], rel=1e-3)
     with pytest.raises(ValueError, match="eval.split=train: expected test, or val"):
         evaluate(compose("eval", tmp_path / "e2", [*base, "eval.split=train"]))

@@ -8,6 +8,7 @@ keypoints: null
 noise: null
 train_subjects: null
 val_subjects: null
+val_clip_every: null
 test_subjects: null
 stride: null
 test_stride: null

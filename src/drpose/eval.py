@@ -51,10 +51,28 @@ def data_config(cfg: DictConfig, stored: dict[str, Any]) -> dict[str, Any]:
     return merged
 
 
+# The keys that decide which rows form a dataset's validation split (and which were trained on).
+SPLIT_KEYS = ("_target_", "train_subjects", "val_subjects", "val_clip_every", "skip_actions")
+
+
+def check_validation_split(data_cfg: dict[str, Any], stored: dict[str, Any], path: Path) -> None:
+    """eval.split=val must read the validation split the checkpoint was trained and selected with: another
+    one (``data=cmu`` on a checkpoint of the held-out-person recipe) may hold frames it was trained on."""
+    differ = [k for k in SPLIT_KEYS if data_cfg.get(k) != stored.get(k)]
+    if differ:
+        mine = ", ".join(f"{k}={data_cfg.get(k)!r}" for k in differ)
+        theirs = ", ".join(f"{k}={stored.get(k)!r}" for k in differ)
+        raise UserError(f"eval.split=val: this data config's validation split ({mine}) is not the one {path} was "
+                        f"trained with ({theirs}), so it may hold training frames; leave data= out (the checkpoint's "
+                        f"data config) or set the same keys")
+
+
 def evaluate(cfg: DictConfig) -> dict[str, Any]:
     path = resolve_checkpoint(cfg.ckpt_path)
     module, stored = load_drpose(path)
     data_cfg = data_config(cfg, stored["data"])
+    if str(cfg.eval.get("split", "test")) == "val":
+        check_validation_split(data_cfg, stored["data"], path)
     check_data_files(data_cfg)  # a wrong data.root: one error line, before Lightning prints anything
     dm = instantiate(data_cfg)
     return run_test(module, dm, cfg, Path(cfg.paths.output_dir), extra={"checkpoint": str(path), "data": data_cfg})
