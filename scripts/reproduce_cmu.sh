@@ -1,11 +1,12 @@
 #!/usr/bin/env bash
 # make reproduce-cmu: the CMU benchmark from scratch (docs/results.md). For each protocol (PROTOCOLS:
 # detected and ground-truth 2D) and seed (SEEDS, default "1"; SEEDS="1 2 3" for mean ± sd): DC-GCT +
-# SGCT + PRM trained with experiment=cmu (the recipe is conf/experiment/cmu.yaml), then SGCT alone on the
-# same frozen predictor; every kept epoch is chosen on the validation clips. For the first seed only: its
-# checkpoints go to checkpoints/cmu/<protocol>/, the Table 5 grid runs on fixed test subsets, STOP=1 (the
-# default) chooses the DDIM stopping step on the validation clips (sampler.stop=fit) and reports K=100 both
-# at the last and at that step, and TABLE4=1 adds HTNet's Table 4 rows.
+# SGCT + PRM trained with experiment=cmu (the recipe is conf/experiment/cmu.yaml), its full test set at
+# H=10, K=1 (JPMA), and with SGCT=1 SGCT alone on the same frozen predictor; every kept epoch is chosen
+# on the validation person. For the first seed only: its checkpoints go to checkpoints/cmu/<protocol>/, and
+# for the protocols in TABLE5 (default: detector) the Table 5 grid runs on fixed test subsets, STOP=1 (the
+# default) chooses the DDIM stopping step on the validation person (sampler.stop=fit) and reports K=100
+# both at the last and at that step; TABLE4=1 adds HTNet's Table 4 rows.
 # Every file goes to RESULTS (default docs/results); RESULTS/manifest.txt lists the files this invocation
 # wrote and `python -m drpose.results` builds RESULTS/tables.md from those alone (never from files of
 # earlier runs). Wall time of each stage: RESULTS/reproduce_timing.csv. SKIP_TRAIN=1 reuses the training
@@ -16,12 +17,16 @@ PY=${PY:-.venv/bin/python}
 PROTOCOLS=${PROTOCOLS:-"detector gt"}
 SEEDS=${SEEDS:-1}
 TABLE4=${TABLE4:-0}
+SGCT=${SGCT:-0}                       # 1: also SGCT without the PRM on each seed's predictor
+TABLE5=${TABLE5:-detector}            # protocols that get the Table 5 grid (first seed)
+H10=${H10:-1}                         # 1: each seed's full test set at H=10, K=1
 STOP=${STOP:-1}
 RESULTS=${RESULTS:-docs/results}
 RUNS=${RUNS:-outputs/cmu}              # training run folders
 CKPTS=${CKPTS:-checkpoints/cmu}        # the first seed's checkpoints, per protocol
 SWEEPS=${SWEEPS:-multirun/table5}      # Table 5 sweep folders
 TRAIN_ARGS=${TRAIN_ARGS:-}             # extra train.py overrides (e.g. a smoke test); the recipe is experiment=cmu
+EVAL_ARGS=${EVAL_ARGS:-}               # extra overrides of the H=10 eval (e.g. data.limit for a smoke test)
 # Table 5 on fixed, evenly spaced test subsets (stated in the tables): H=200 or K=100 cost 200x-20,000x
 # the refiner passes of H=1, K=1. H=1 is in both grids as the single-hypothesis reference.
 T5_LIMIT_K1=${T5_LIMIT_K1:-1000}
@@ -37,7 +42,7 @@ timing=$RESULTS/reproduce_timing.csv
 dirty=$(git status --porcelain -- src conf scripts 2>/dev/null | head -1)
 {
   echo "# scripts/reproduce_cmu.sh, started $(date -u +%FT%TZ) at commit $(git rev-parse --short HEAD 2>/dev/null || echo '?')${dirty:+ with uncommitted changes in src/, conf/ or scripts/}"
-  echo "# PROTOCOLS=$PROTOCOLS SEEDS=$SEEDS TABLE4=$TABLE4 STOP=$STOP SKIP_TRAIN=${SKIP_TRAIN:-0} OMP_NUM_THREADS=$OMP_NUM_THREADS"
+  echo "# PROTOCOLS=$PROTOCOLS SEEDS=$SEEDS SGCT=$SGCT TABLE5=$TABLE5 H10=$H10 TABLE4=$TABLE4 STOP=$STOP SKIP_TRAIN=${SKIP_TRAIN:-0} OMP_NUM_THREADS=$OMP_NUM_THREADS"
   echo "reproduce_timing.csv"
 } > "$manifest"
 echo "protocol,seed,run,stage,seconds,finished" > "$timing"
@@ -85,23 +90,36 @@ for kp in $PROTOCOLS; do
     run=$RUNS/${kp}_s$seed
     train_run "$kp" "$seed" "$run" "cmu_${kp}_s${seed}_h1k1"
     keep "$run/per_action.csv" "cmu_${kp}_s${seed}_h1k1_per_action.csv"
-    predictor="$(cd "$run" && pwd)/checkpoints/predictor/predictor.ckpt"
-    train_run "$kp" "$seed" "$RUNS/${kp}_s${seed}_sgct" "cmu_${kp}_s${seed}_sgct" refiner=sgct \
-      stages.predictor.ckpt="$predictor"
+    if [ "$H10" = 1 ]; then
+      start=$SECONDS
+      # shellcheck disable=SC2086  # EVAL_ARGS is a list of overrides
+      $PY eval.py ckpt_path="$run/checkpoints/refiner/refiner.ckpt" data=cmu data.keypoints="$kp" sampler.H=10 \
+        sampler.K=1 hydra.run.dir="$run/h10k1" "${QUIET[@]}" $EVAL_ARGS
+      keep "$run/h10k1/results.json" "cmu_${kp}_s${seed}_h10k1.json"
+      log_time "$kp" "$seed" "$run/h10k1" "test H=10" $((SECONDS - start))
+    fi
+    if [ "$SGCT" = 1 ]; then
+      predictor="$(cd "$run" && pwd)/checkpoints/predictor/predictor.ckpt"
+      train_run "$kp" "$seed" "$RUNS/${kp}_s${seed}_sgct" "cmu_${kp}_s${seed}_sgct" refiner=sgct \
+        stages.predictor.ckpt="$predictor"
+    fi
     [ "$first" = 1 ] || continue
     first=0
     mkdir -p "$CKPTS/$kp"
     rm -f "$CKPTS/$kp"/*.stop.json  # stopping steps of an earlier refiner.ckpt
     cp "$run/checkpoints/predictor/predictor.ckpt" "$run/checkpoints/refiner/refiner.ckpt" "$CKPTS/$kp/"
-    table5 "$kp" 1 "$T5_LIMIT_K1" "cmu_${kp}_table5_K1"
-    if [ "$STOP" = 1 ]; then
-      # The stopping step of every (H, K=100) on the validation clips, then applied to the test subset.
-      table5 "$kp" 100 "$STOP_VAL_LIMIT" "cmu_${kp}_val_stop_K100" eval.split=val sampler.stop=fit
-      keep "$CKPTS/$kp/refiner.stop.json" "cmu_${kp}_refiner.stop.json"
-      table5 "$kp" 100 "$T5_LIMIT_K100" "cmu_${kp}_table5_K100" sampler.stop=val
-    else
-      table5 "$kp" 100 "$T5_LIMIT_K100" "cmu_${kp}_table5_K100"
-    fi
+    case " $TABLE5 " in
+      *" $kp "*)
+        table5 "$kp" 1 "$T5_LIMIT_K1" "cmu_${kp}_table5_K1"
+        if [ "$STOP" = 1 ]; then
+          # The stopping step of every (H, K=100) on the validation person, then applied to the test subset.
+          table5 "$kp" 100 "$STOP_VAL_LIMIT" "cmu_${kp}_val_stop_K100" eval.split=val sampler.stop=fit
+          keep "$CKPTS/$kp/refiner.stop.json" "cmu_${kp}_refiner.stop.json"
+          table5 "$kp" 100 "$T5_LIMIT_K100" "cmu_${kp}_table5_K100" sampler.stop=val
+        else
+          table5 "$kp" 100 "$T5_LIMIT_K100" "cmu_${kp}_table5_K100"
+        fi ;;
+    esac
     if [ "$TABLE4" = 1 ]; then
       # HTNet with SGCT-PRM (both stages), then SGCT alone on its frozen predictor; refiner=none is the
       # predictor of those runs. The DC-GCT rows are this seed's runs above.

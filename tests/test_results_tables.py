@@ -62,6 +62,22 @@ def test_headline_over_seeds_with_paired_differences(tmp_path, capsys):
     assert "| DC-GCT + SGCT + PRM (DRPose) − DC-GCT + SGCT | +4.0 +3.0 +8.0 | 5.0 ± 2.6 |" in out
 
 
+def test_h10_rows_over_seeds_with_oracles_labelled(tmp_path, capsys):
+    names = []
+    for seed, jagg in ((1, 120.0), (2, 122.0)):
+        names += _seed_files(tmp_path, seed, 130.0, 126.0, 125.0)
+        res = {f"{k}/{m}": v + d for k, v in (("p_agg", 124.0), ("j_agg", jagg), ("oracle_j_best", 110.0))
+               for m, d in (("mpjpe", 0), ("mpjpe_framewise", 5), ("p_mpjpe", -40))} | {"n_samples": 30}
+        names.append(_write(tmp_path, f"cmu_detector_s{seed}_h10k1.json", res))
+    _manifest(tmp_path, names)
+    assert main([str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "H=10, K=1, 30 test poses, seeds 1 2:" in out
+    assert "| Aggregate (J-Agg, JPMA) | 121.0 ± 1.4 (126.0 ± 1.4) | 81.0 ± 1.4 | 120.0 / 122.0 |" in out  # sd = sqrt(2)
+    assert "| Average (P-Agg) | 124.0 ± 0.0 (129.0 ± 0.0) |" in out
+    assert "| *oracle: best joint of H (J-Best)* | 110.0 ± 0.0" in out
+
+
 def test_only_the_manifest_files_are_read(tmp_path, capsys):
     names = _seed_files(tmp_path, 1, 142.0, 133.0, 130.0)
     # A committed file of an earlier run, with another predictor: not in this invocation's manifest.

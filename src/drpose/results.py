@@ -5,7 +5,7 @@ The folder's ``manifest.txt`` (written afresh by scripts/reproduce_cmu.sh) lists
 invocation, and only those are read, so committed files of earlier runs never mix in; without a manifest
 every ``cmu_*`` file of the folder is read (said in the output). File names, per protocol ``kp``:
 ``cmu_<kp>_s<seed>_h1k1.json`` (DC-GCT + SGCT + PRM), ``cmu_<kp>_s<seed>_sgct.json`` (SGCT on the same
-frozen predictor), ``cmu_<kp>_s<seed>_{h1k1,sgct}_val.csv`` (validation MPJPE of every epoch, the kept one
+frozen predictor), ``cmu_<kp>_s<seed>_h10k1.json`` (the first at H=10, K=1), ``cmu_<kp>_s<seed>_{h1k1,sgct}_val.csv`` (validation MPJPE of every epoch, the kept one
 marked), ``cmu_<kp>_table4_htnet_{sgct_prm,sgct}.json``, ``cmu_<kp>_table5_K<K>.csv``.
 Helpers for the script: ``--validation RUN_DIR`` prints a run's validation CSV, ``--stage-times RUN_DIR
 SECONDS`` its per-stage wall times.
@@ -20,6 +20,7 @@ import re
 import statistics
 from pathlib import Path
 
+from drpose.reduction_names import REDUCTION_NAMES
 from drpose.tables import table4, table5
 
 PROTOCOLS = {"detector": "Detected 2D (headline)", "gt": "Ground-truth 2D"}
@@ -122,6 +123,25 @@ def headline(files: Files, kp: str) -> str:
     return "\n".join(lines) + "\n"
 
 
+def multi_hypothesis(files: Files, kp: str) -> str:
+    """DRPose at H=10, K=1 on the full test set over the seeds (``cmu_<kp>_s<seed>_h10k1.json``): every reduction."""
+    have = [s for s in files.seeds(kp) if files.has(f"cmu_{kp}_s{s}_h10k1.json")]
+    if not have:
+        return ""
+    runs = [files.json(f"cmu_{kp}_s{s}_h10k1.json") for s in have]
+    lines = [f"DC-GCT + SGCT + PRM at H=10, K=1, {runs[0]['n_samples']} test poses, seeds {' '.join(map(str, have))}:", "",
+             "| reduction | MPJPE | P-MPJPE | per seed |", "|---|---|---|---|"]
+    for key, name in REDUCTION_NAMES.items():
+        if f"{key}/mpjpe" not in runs[0]:
+            continue
+        get = lambda m: [r[f"{key}/{m}"] for r in runs]  # noqa: E731
+        label = f"*{name.table_label}*" if name.oracle else name.table_label
+        lines.append(f"| {label} | {mean_sd(get('mpjpe'))} ({mean_sd(get('mpjpe_framewise'))}) | {mean_sd(get('p_mpjpe'))} | "
+                     f"{' / '.join(f'{v:.1f}' for v in get('mpjpe'))} |")
+    lines += ["", "Last sampling step; oracle rows pick hypotheses with the ground truth (upper bounds, not results).", ""]
+    return "\n".join(lines) + "\n"
+
+
 def per_category(files: Files, kp: str, seed: int) -> str:
     rows = files.rows(f"cmu_{kp}_s{seed}_h1k1_per_action.csv")
     lines = [f"Per category (seed {seed}):", "", "| category | poses | initial MPJPE | refined MPJPE |", "|---|---|---|---|"]
@@ -165,7 +185,7 @@ def tables(files: Files) -> str:
         seeds = files.seeds(kp)
         if not seeds:
             continue
-        out += [f"## {label}", "", headline(files, kp), per_category(files, kp, seeds[0])]
+        out += [f"## {label}", "", headline(files, kp), multi_hypothesis(files, kp), per_category(files, kp, seeds[0])]
         ablation = ablation_rows(files, kp, seeds[0])
         if any(r["predictor"] == "htnet" for r in ablation):
             out += [f"Table 4 ablation ({label}), H=1, K=1, full test set, seed {seeds[0]}:", "", table4(ablation)]
