@@ -170,7 +170,7 @@ def test_bad_input_has_clear_messages(source, tmp_path: Path) -> None:
     np.savez(bad, positions_3d={"A": {"Walk 1": np.zeros((30, 16, 3))}})
     message = r"bad.npz: positions_3d\['A'\]\['Walk 1'\]: expected shape \(frames, 17, 3\), found \(30, 16"
     with pytest.raises(PoseDataError, match=message):
-        _module(bad, tmp_path, train_subjects=["A"], test_subjects=["A"]).files()
+        _module(bad, tmp_path, train_subjects=["A"], test_subjects=["B"]).files()
     with pytest.raises(PoseDataError, match=r"up_axis must be one of \['z', 'y'\], found 'x'"):
         _module(source[0], tmp_path, up_axis="x")
     with pytest.raises(PoseDataError, match=r"units must be one of \['cm', 'm', 'mm'\], found 'inch'"):

@@ -177,8 +177,10 @@ def test_bad_options_have_clear_messages(tmp_path: Path) -> None:
     cams = packaged_h36m_cameras()
     with pytest.raises(PoseDataError, match=r"unknown subject \['S2'\] in camera file .*available: \['S1',"):
         SyntheticDataModule(cache_dir=tmp_path, camera_file=cams, train_subjects=["S1", "S2"]).files()
-    with pytest.raises(PoseDataError, match=r"data.test_subjects: S8 is already in another split"):
+    with pytest.raises(PoseDataError, match=r"data.val_subjects and data.test_subjects share \['S8'\]"):
         SyntheticDataModule(cache_dir=tmp_path, camera_file=cams, test_subjects=["S8"])
+    with pytest.raises(PoseDataError, match=r"data.train_subjects lists \['S1'\] more than once"):
+        SyntheticDataModule(cache_dir=tmp_path, camera_file=cams, train_subjects=["S1", "S5", "S1"])
     with pytest.raises(PoseDataError, match=r"data.generator: unknown key\(s\) \['frames'\]"):
         SyntheticDataModule(cache_dir=tmp_path, camera_file=cams, generator={"frames": 10})
     with pytest.raises(PoseDataError, match=r"data.keypoints: expected 'gt' or 'detector', found 'cpn'"):

@@ -14,6 +14,18 @@ from drpose.data.validation import PoseDataError
 SPLITS = ("train", "val", "test")
 
 
+def check_disjoint(train_subjects: Sequence[str], val_subjects: Sequence[str], test_subjects: Sequence[str]) -> None:
+    """Each subject in one split, once: a PoseDataError naming the lists otherwise."""
+    named = {"train_subjects": list(train_subjects), "val_subjects": list(val_subjects),
+             "test_subjects": list(test_subjects)}
+    for i, (a, sa) in enumerate(named.items()):
+        if twice := sorted({x for x in sa if sa.count(x) > 1}):
+            raise PoseDataError(f"data.{a} lists {twice} more than once")
+        for b, sb in list(named.items())[i + 1:]:
+            if shared := sorted(set(sa) & set(sb)):
+                raise PoseDataError(f"data.{a} and data.{b} share {shared}: a subject belongs to one split")
+
+
 class PoseDataModule(L.LightningDataModule):
     """Train (flip-augmented), val and test loaders over in-memory pose arrays.
 
@@ -41,12 +53,7 @@ class PoseDataModule(L.LightningDataModule):
         seed: int = 1,
     ) -> None:
         super().__init__()
-        named = {"train_subjects": list(train_subjects), "val_subjects": list(val_subjects),
-                 "test_subjects": list(test_subjects)}
-        for i, (a, sa) in enumerate(named.items()):
-            for b, sb in list(named.items())[i + 1:]:
-                if shared := sorted(set(sa) & set(sb)):
-                    raise PoseDataError(f"data.{a} and data.{b} share {shared}: a subject belongs to one split")
+        check_disjoint(train_subjects, val_subjects, test_subjects)
         self.train_subjects = list(train_subjects)
         self.val_subjects = list(val_subjects)
         self.test_subjects = list(test_subjects)

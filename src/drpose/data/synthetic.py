@@ -18,6 +18,7 @@ from typing import Any
 
 from drpose.data import mocap as mocap_module
 from drpose.data import synthetic_body, synthetic_motions
+from drpose.data.datamodule import check_disjoint
 from drpose.data.detector_noise import DetectorNoiseConfig
 from drpose.data.mocap import DERIVING_MODULES, config_from_mapping, write_2d_files
 from drpose.data.pose_file import write_pose_file
@@ -60,6 +61,7 @@ class SyntheticDataModule(VideoPoseDataModule):
     ) -> None:
         if keypoints not in ("gt", "detector"):
             raise PoseDataError(f"data.keypoints: expected 'gt' or 'detector', found {keypoints!r}")
+        check_disjoint(train_subjects, val_subjects, test_subjects)  # before the people are numbered by split
         self.clips_per_subject: dict[str, int] = {}
         splits = (
             ("train", train_subjects, train_clips), ("val", val_subjects, val_clips),
@@ -67,11 +69,6 @@ class SyntheticDataModule(VideoPoseDataModule):
         )
         for split, subjects, count in splits:
             for subject in subjects:
-                if subject in self.clips_per_subject:
-                    raise PoseDataError(
-                        f"data.{split}_subjects: {subject} is already in another split; synthetic people of "
-                        f"different splits must be distinct"
-                    )
                 if count < 1:
                     raise PoseDataError(
                         f"data.{split}_clips: expected at least 1 clip per subject, found {count}"
