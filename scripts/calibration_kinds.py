@@ -15,7 +15,7 @@ import numpy as np
 import torch
 
 from drpose.metrics.calibration import KINDS, choose_calibration, fit
-from drpose.metrics.uncertainty import expected_calibration_error, pit, spearman
+from drpose.metrics.uncertainty import expected_calibration_error, per_joint_ece, pit, spearman
 
 
 def ece(error: torch.Tensor, sigma: torch.Tensor, radius_map: torch.Tensor | None) -> float:
@@ -32,7 +32,7 @@ def main(val_npz: str, test_npz: str) -> None:
     print("kind,test_ece,test_ece_per_joint,val_ece_in_sample")
     for kind in KINDS:
         scale, radius_map = fit(kind, sv, ev)
-        per_joint = np.mean([ece(et[:, j], st[:, j] * scale[j], radius_map) for j in range(et.shape[1])])
+        per_joint = float(per_joint_ece(pit(et, st * scale, radius_map)))
         print(f"{kind},{ece(et, st * scale, radius_map):.3f},{per_joint:.3f},{ece(ev, sv * scale, radius_map):.3f}")
     print("chosen on validation:", choose_calibration(sv, ev)["kind"])
 

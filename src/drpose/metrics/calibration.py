@@ -31,6 +31,7 @@ from drpose.metrics.uncertainty import (
     chi3_quantile,
     expected_calibration_error,
     gaussian_nll,
+    per_joint_ece,
     pit,
 )
 
@@ -138,7 +139,7 @@ def heldout_scores(sigma: torch.Tensor, error: torch.Tensor, folds: int = 2) -> 
             cal = sigma[test].to(torch.float64) * scale
             u = pit(error[test], cal, radius_map)  # (n_k, J)
             ece += float(expected_calibration_error(u)) / folds
-            ece_joint += sum(float(expected_calibration_error(u[:, j])) for j in range(u.shape[1])) / u.shape[1] / folds
+            ece_joint += float(per_joint_ece(u)) / folds
             if radius_map is None:
                 nll += float(gaussian_nll(error[test].to(torch.float64), cal).mean()) / folds
         scores[kind] = {"ece": ece, "ece_joint": ece_joint, **({} if radius_map is not None else {"nll": nll})}

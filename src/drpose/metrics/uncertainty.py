@@ -119,6 +119,11 @@ def expected_calibration_error(u: torch.Tensor, levels: tuple[float, ...] = CONF
     return (reliability(u, levels) - grid).abs().mean()
 
 
+def per_joint_ece(u: torch.Tensor, levels: tuple[float, ...] = CONFIDENCE_LEVELS) -> torch.Tensor:
+    """The mean over joints (columns of PIT values ``u`` (N, J)) of each joint's own ECE."""
+    return torch.stack([expected_calibration_error(u[:, j], levels) for j in range(u.shape[1])]).mean()
+
+
 def gaussian_nll(error: torch.Tensor, sigma: torch.Tensor) -> torch.Tensor:
     """Negative log density of each error vector of norm ``error`` under N(0, sigma^2 I_3) (units of error)."""
     s = sigma.clamp_min(MIN_SIGMA_MM)
