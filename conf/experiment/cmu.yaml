@@ -3,9 +3,12 @@
 # person held out of training (CMU49, drpose.protocols.CMU_VAL_SUBJECTS: unseen person and motion, as the
 # test subjects are); protocol = data.keypoints (detector | gt), one model each:
 #   python train.py experiment=cmu data.keypoints=detector
-# Every 4th training frame (as the reference run of the public code), full-rate test set. 19 + 19 epochs
-# fill the public code's ~36 min training budget on 2 CPU cores (docs/results.md, "Time"); the epoch of
-# each stage is selected on the validation person. (Until round 3 validation was every 6th clip of all
+# Every 4th training frame (as the reference run of the public code), full-rate test set. 19 + 8 epochs
+# (~29 min on 2 CPU cores, within the public code's ~36 min; docs/results.md, "Time"); the epoch of each
+# stage is selected on the validation person. The refiner's 8: with 19, its validation MPJPE on the held-out
+# person was lowest at epoch 4 / 3 / 4 (seeds 1-3) and never lower later, and no schedule or seed depends on
+# max_epochs, so epochs 1-8 and the kept checkpoint are those of a 19-epoch run; the 11 epochs saved keep
+# `make reproduce-cmu` (two protocols and Table 5) under 90 min. (Until round 3 validation was every 6th clip of all
 # training subjects: data.val_subjects=[] data.train_subjects=<all five>.)
 defaults:
   - override /data: cmu
@@ -23,7 +26,7 @@ stages:
   predictor:
     max_epochs: 19
   refiner:
-    max_epochs: 19
+    max_epochs: 8
 eval:
   figures: 6
 # The spread's calibration for the multi-hypothesis evals (H=10, K=1 and K=10), fitted on validation
