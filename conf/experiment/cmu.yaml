@@ -8,8 +8,8 @@
 # stage is selected on the validation person. The refiner's 8: with 19, its validation MPJPE on the held-out
 # person was lowest at epoch 4 / 3 / 4 (seeds 1-3) and never lower later, and no schedule or seed depends on
 # max_epochs, so epochs 1-8 and the kept checkpoint are those of a 19-epoch run; the 11 epochs saved keep
-# `make reproduce-cmu` (two protocols and Table 5) under 90 min. (Until round 3 validation was every 6th clip of all
-# training subjects: data.val_subjects=[] data.train_subjects=<all five>.)
+# `make reproduce-cmu` (two protocols and Table 5) under 90 min. (Until round 3 validation was every 6th
+# clip of all training subjects: data.val_subjects=[] data.train_subjects=<all five>.)
 defaults:
   - override /data: cmu
   - override /predictor: dcgct
