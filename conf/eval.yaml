@@ -23,4 +23,7 @@ eval:
   per_step: false
   # Uncertainty calibration (docs/uncertainty.md): stored (the checkpoint's, for this K) | fit (eval.split=val) | none
   calibrate: stored
+  # The sigma the calibration scales (docs/uncertainty.md): hypotheses+flip | hypotheses. Used by
+  # eval.calibrate=fit and without a stored calibration; a stored one applies the spread it was fitted on.
+  spread: hypotheses+flip
   figures: 4

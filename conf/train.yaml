@@ -57,6 +57,7 @@ calibration:
   H: ${sampler.H}
   K: ["${sampler.K}"]
   limit: 2000
+  spread: hypotheses+flip  # the sigma it scales: hypotheses+flip | hypotheses (docs/uncertainty.md)
 
 eval:
   # Add the curve of every sampling step (labelled "per_step", never used for selection).

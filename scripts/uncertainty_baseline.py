@@ -5,7 +5,7 @@ Spearman and AUSE (mm) of ``sigma_px[j]`` from the 2D file's ``metadata.noise`` 
 ties at average ranks / discarded at their mean error) against the run's per-joint errors in
 ``uncertainty.npz``, next to the run's own spread and root-distance numbers from the same file
 (docs/uncertainty.md). With a checkpoint, its stored calibration for the run's K is applied to the saved
-spread with the function eval.py uses (``calibrated/*``: what ``eval.calibrate=stored`` reports).
+spread (of the calibration's definition) with the function eval.py uses (``calibrated/*``: what ``eval.calibrate=stored`` reports).
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ import torch
 
 from drpose.calibrate import stored_calibration
 from drpose.checkpoint import load_checkpoint
-from drpose.metrics.uncertainty import ause, spearman, summarize
+from drpose.metrics.uncertainty import ause, spearman, spread_sigma, summarize
 
 USAGE = "usage: python scripts/uncertainty_baseline.py <eval run folder> <data_2d_*.npz> [<checkpoint>]"
 
@@ -40,10 +40,14 @@ def main(run: str, file_2d: str, ckpt: str | None = None) -> dict[str, float | s
     if ckpt is not None:
         results = json.loads((Path(run) / "results.json").read_text())
         sampler = {"K": results["K"], "H": results["H"]}
-        scale, radius_map, note = stored_calibration(load_checkpoint(ckpt).get("calibration"), sampler)
+        scale, radius_map, spread, note = stored_calibration(load_checkpoint(ckpt).get("calibration"), sampler)
         if scale is None:
             raise SystemExit(f"{ckpt}: {note}")
-        res = summarize(torch.as_tensor(arrays["sigma"]), error, scale, radius_map=radius_map)
+        if "sigma_flip" not in arrays.files and spread != "hypotheses":
+            raise SystemExit(f"{run}/uncertainty.npz has no sigma_flip (an older eval), needed by the {spread} spread")
+        parts = ("sigma_hypotheses", "sigma_flip") if "sigma_flip" in arrays.files else ("sigma", "sigma")
+        sigma = spread_sigma(*(torch.as_tensor(arrays[k]) for k in parts), spread)
+        res = summarize(sigma, error, scale, radius_map=radius_map)
         out.update({f"calibrated/{k}": v for k, v in res.items() if isinstance(v, float)})
         out["calibrated/calibration"] = note
     return out

@@ -184,6 +184,8 @@ def test_train_config_mistakes_print_one_line(tmp_path):
     one_error_line(cli_error(tmp_path, REPO / "train.py", "data=cmu", "data.roots=/x", run),
                    "data.roots is not an option of data", " root, ", "skip_actions", "+data.roots=")
     one_error_line(cli_error(tmp_path, REPO / "train.py", "data=cmuu", run), "data/cmuu", "cmu", "synthetic")
+    one_error_line(cli_error(tmp_path, REPO / "train.py", "calibration.spread=hyps", run),
+                   "calibration.spread=hyps", "'hypotheses'")
 
 
 def test_eval_config_mistakes_print_one_line(tmp_path, tiny_refiner_ckpt):
@@ -199,6 +201,8 @@ def test_eval_config_mistakes_print_one_line(tmp_path, tiny_refiner_ckpt):
     nodata = tmp_path / "nodata"
     one_error_line(cli_error(tmp_path, REPO / "eval.py", ckpt, "data=cmu", f"data.root={nodata}", run),
                    f"data.root={nodata} does not exist")
+    one_error_line(cli_error(tmp_path, REPO / "eval.py", ckpt, "eval.spread=flip", run),
+                   "eval.spread=flip", "hypotheses+flip")
 
 
 def test_prepare_mistakes_print_one_line(tmp_path):

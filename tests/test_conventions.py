@@ -149,8 +149,9 @@ def test_validation_and_test_passes_get_the_documented_y_bar(tmp_path, condition
     torch.testing.assert_close(batch["initial"], flip_tta)  # the reported initial pose is the flip TTA mean
 
     module.validation_step(batch, 0)
-    initial, _, _ = module.predict_batch(batch)
+    initial, _, _, flip_gap = module.predict_batch(batch)
     torch.testing.assert_close(initial, flip_tta)
+    torch.testing.assert_close(flip_gap, toy(x) - hand_flip(toy(hand_flip(x))))  # the passes' disagreement
     assert len(module.refiner.calls) == 2  # one validation call, one test call (K=1, both passes together)
     for call in module.refiner.calls:
         torch.testing.assert_close(call["x"], torch.cat([x, hand_flip(x)]))
@@ -183,12 +184,12 @@ def test_root_convention_zeroes_joint_0_and_keeps_the_other_joints(tmp_path):
     from drpose.data.dataset import PoseDataset
 
     batch = PoseDataset(a).__getitems__(list(range(5)))
-    initial, hyps, _ = module.predict_batch(batch)
+    initial, hyps, _, flip_gap = module.predict_batch(batch)
     expect = pose[0].clone()
     expect[0] = 0.0
     torch.testing.assert_close(hyps, expect.expand(5, 1, 17, 3))
     ev = PoseEvaluator(a.action_names)
-    ev.update(batch, initial, hyps)
+    ev.update(batch, initial, hyps, flip_gap=flip_gap)
     flat, _ = ev.compute()
     gt = torch.as_tensor(a.pose_3d).double()
     by_hand = (expect.double() - gt).norm(dim=-1).mean() * 1000.0

@@ -23,12 +23,14 @@ from drpose.metrics.uncertainty import (
     chi3_cdf,
     error_radius,
     expected_calibration_error,
+    flip_sigma,
     hypothesis_sigma,
     pit,
     radius_map_cdf,
     rankdata,
     sparsification,
     spearman,
+    spread_sigma,
     summarize,
 )
 
@@ -90,6 +92,30 @@ def test_sigma_from_hypotheses_is_unbiased_and_calibrated():
     assert float(expected_calibration_error(pit(error, s))) < 0.02
     with pytest.raises(ValueError, match="H >= 2"):
         hypothesis_sigma(hyps[:, :1])
+
+
+def test_flip_term_is_the_variance_of_the_two_passes_and_adds_to_the_hypotheses():
+    """sigma_flip is the hypothesis_sigma of the two flip passes themselves (a two-member ensemble), and the
+    hypotheses+flip spread is the total variance when every hypothesis is shifted by +-gap/2 (the 2H rows'
+    variance around their mean, by the law of total variance, with the between part's H - 1 degrees of freedom)."""
+    g = torch.Generator().manual_seed(5)
+    n, h, j = 50, 10, 17
+    initial = torch.randn(n, j, 3, generator=g, dtype=torch.float64)
+    gap = torch.randn(n, j, 3, generator=g, dtype=torch.float64)  # f(x) - flip f(flip x)
+    passes = torch.stack([initial + gap / 2, initial - gap / 2], dim=1)  # (n, 2, j, 3)
+    torch.testing.assert_close(flip_sigma(gap), hypothesis_sigma(passes))
+    torch.testing.assert_close(flip_sigma(torch.tensor([[[3.0, 0.0, 4.0]]])), torch.tensor([[5 / math.sqrt(6)]]))
+    hyps = initial[:, None] + torch.randn(n, h, j, 3, generator=g, dtype=torch.float64)
+    total = spread_sigma(hypothesis_sigma(hyps), flip_sigma(gap), "hypotheses+flip")
+    rows = torch.cat([hyps + gap[:, None] / 2, hyps - gap[:, None] / 2], dim=1)  # (n, 2h, j, 3)
+    ss = (rows - rows.mean(1, keepdim=True)).pow(2).sum(dim=(1, 3))  # 2 SS_between + SS_within
+    ss_within = 2 * h * gap.pow(2).sum(-1) / 4
+    want = (((ss - ss_within) / 2) / (3 * (h - 1)) + ss_within / (3 * h)).sqrt()  # per-part unbiased variances
+    torch.testing.assert_close(total, want)
+    torch.testing.assert_close(spread_sigma(hypothesis_sigma(hyps), flip_sigma(gap), "hypotheses"),
+                               hypothesis_sigma(hyps))
+    with pytest.raises(ValueError, match="unknown uncertainty spread"):
+        spread_sigma(total, total, "flip_only")
 
 
 def test_overconfident_spread_is_miscalibrated_and_calibration_fixes_it():
@@ -156,9 +182,11 @@ def test_calibration_entry_records_the_sampler_method_and_warns_on_a_mismatch(ca
 
     g = torch.Generator().manual_seed(3)
     sigma = torch.rand(40, 16, generator=g, dtype=torch.float64) + 0.5
-    arrays = {"sigma": sigma, "error": 2.0 * sigma}
-    entry = fit_entry(arrays, {"H": 10, "K": 1, "method": "ddim", "eta": 1.0}, "val")
-    assert entry["method"] == "ddim" and "sampler" not in entry
+    arrays = {"sigma_hypotheses": sigma, "sigma_flip": torch.zeros_like(sigma), "error": 2.0 * sigma}
+    entry = fit_entry(arrays, {"H": 10, "K": 1, "method": "ddim", "eta": 1.0}, "val", "hypotheses+flip")
+    assert entry["method"] == "ddim" and entry["spread"] == "hypotheses+flip" and "sampler" not in entry
+    old_entry = {k: v for k, v in entry.items() if k != "spread"}  # stored before the spread was recorded
+    assert stored_calibration({"K1": old_entry}, {"K": 1})[2] == "hypotheses"
     with caplog.at_level(logging.WARNING, logger="drpose"):
         stored_calibration({"K1": entry}, {"H": 10, "K": 1, "method": "ddim", "eta": 1.0})
         assert not caplog.records

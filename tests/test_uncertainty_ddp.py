@@ -14,7 +14,7 @@ import torch.multiprocessing as mp
 from torch.utils.data import DistributedSampler
 
 from drpose.metrics import distributed_padding_mask
-from drpose.metrics.uncertainty import UncertaintyMetric, summarize
+from drpose.metrics.uncertainty import UncertaintyMetric, spread_sigma, summarize
 
 N, H, WORLD = 23, 4, 2
 
@@ -26,17 +26,19 @@ def make_data():
     spread = 0.01 + 0.05 * torch.rand(N, 1, 17, 1, generator=g)
     hyps = target[:, None] + spread * torch.randn(N, H, 17, 3, generator=g)  # (N, H, 17, 3)
     pred = hyps.mean(1)
-    return hyps, pred, target
+    flip_gap = 0.02 * torch.randn(N, 17, 3, generator=g)
+    return hyps, pred, target, flip_gap
 
 
 def evaluate(rows: torch.Tensor, mask: torch.Tensor | None = None) -> dict:
-    hyps, pred, target = make_data()
+    hyps, pred, target, flip_gap = make_data()
     metric = UncertaintyMetric()
     for start in range(0, len(rows), 5):  # batches of 5
         b = rows[start:start + 5]
-        metric.update(hyps[b], pred[b], target[b], b, mask=None if mask is None else mask[start:start + 5])
+        metric.update(hyps[b], pred[b], target[b], b, flip_gap[b], mask=None if mask is None else mask[start:start + 5])
     arrays = metric.compute()
-    res = summarize(arrays["sigma"], arrays["error"], 1.7, baselines={"root": arrays["root_distance"]})
+    sigma = spread_sigma(arrays["sigma_hypotheses"], arrays["sigma_flip"], "hypotheses+flip")
+    res = summarize(sigma, arrays["error"], 1.7, baselines={"root": arrays["root_distance"]})
     return {**arrays, **{k: v for k, v in res.items() if isinstance(v, float)}}
 
 
@@ -64,7 +66,7 @@ def test_two_processes_match_one(tmp_path: Path) -> None:
     if not dist.is_available() or not dist.is_gloo_available():
         pytest.skip("torch.distributed with the gloo backend is not available in this torch build")
     single = evaluate(torch.arange(N))
-    assert single["row"].tolist() == list(range(N)) and single["sigma"].shape == (N, 16)
+    assert single["row"].tolist() == list(range(N)) and single["sigma_flip"].shape == (N, 16)
     out = tmp_path / "ddp.pt"
     mp.spawn(_worker, args=(free_port(), str(out)), nprocs=WORLD, join=True)
     res = torch.load(out, weights_only=False)

@@ -44,6 +44,10 @@ def test_train_stores_calibration_and_eval_applies_it(tmp_path):
     arrays = np.load(run / "uncertainty.npz")
     n = res["n_samples"]
     assert arrays["sigma"].shape == arrays["error"].shape == (n, 16)
+    # The default spread: the hypotheses' and the flip passes' variances add (docs/uncertainty.md).
+    assert stored["K2"]["spread"] == res["uncertainty/spread"] == str(arrays["spread"]) == "hypotheses+flip"
+    np.testing.assert_allclose(arrays["sigma"] ** 2, arrays["sigma_hypotheses"] ** 2 + arrays["sigma_flip"] ** 2)
+    assert (arrays["sigma_flip"] > 0).all() and (arrays["sigma"] > arrays["sigma_hypotheses"]).all()
     # The stored numbers recomputed by hand from the saved arrays (scipy's Spearman, the chi-3 CDF or
     # numpy's linear interpolation of the stored radius map).
     from scipy import stats
@@ -62,11 +66,15 @@ def test_train_stores_calibration_and_eval_applies_it(tmp_path):
     k1 = _eval(tmp_path / "e1", str(ckpt), "sampler.K=1")
     assert k1["uncertainty/calibration"].startswith("none") and k1["uncertainty/ece"] == k1["uncertainty/ece_raw"]
     # Fit K=1 on the validation split: a new checkpoint holding both entries, whose eval applies K1.
-    fit = _eval(tmp_path / "f1", str(ckpt), "sampler.K=1", "eval.split=val", "eval.calibrate=fit")
+    # (of the hypotheses alone: a stored calibration applies its own spread whatever eval.spread says).
+    fit = _eval(tmp_path / "f1", str(ckpt), "sampler.K=1", "eval.split=val", "eval.calibrate=fit",
+                "eval.spread=hypotheses")
     new = Path(fit["uncertainty/calibrated_checkpoint"])
     assert set(torch.load(new, weights_only=True)["calibration"]) == {"K1", "K2"}
     again = _eval(tmp_path / "e2", str(new), "sampler.K=1")
     assert again["uncertainty/calibration"].startswith(fit["uncertainty/fit"]["kind"])
+    assert fit["uncertainty/fit"]["spread"] == again["uncertainty/spread"] == "hypotheses"
+    assert again["uncertainty/spearman_joint_raw"] == pytest.approx(again["uncertainty/baseline/hypotheses/spearman_joint"])
     assert again["j_agg/mpjpe"] == pytest.approx(k1["j_agg/mpjpe"], abs=1e-9)
     # Never on the test split; H = 1 has no spread, so no uncertainty keys.
     with pytest.raises(ValueError, match="validation split only"):

@@ -17,6 +17,7 @@ from typing import Any
 from omegaconf import DictConfig, OmegaConf
 
 from drpose.errors import UserError
+from drpose.metrics.uncertainty import SPREADS
 
 
 def _plain(data: Mapping[str, Any] | DictConfig) -> dict[str, Any]:
@@ -64,9 +65,20 @@ def check_data_files(data: Mapping[str, Any] | DictConfig) -> None:
                             + (" and data.keypoints" if key == "file_2d" else ""))
 
 
+def check_spreads(cfg: DictConfig) -> None:
+    """``eval.spread`` and ``calibration.spread`` name an uncertainty spread (a key of SPREADS)."""
+    for group in ("eval", "calibration"):
+        node = cfg.get(group)
+        spread = node.get("spread") if isinstance(node, DictConfig) else None
+        if spread is not None and spread not in SPREADS:
+            raise UserError(f"{group}.spread={spread}: expected one of {sorted(SPREADS)} (docs/uncertainty.md)")
+
+
 def check_run_config(cfg: DictConfig) -> None:
-    """What can be checked of a run's config before anything is built: the data files (not for eval.py's
-    ``data=from_ckpt``, whose dataset comes from the checkpoint: eval.py checks the merged config)."""
+    """What can be checked of a run's config before anything is built: the uncertainty spreads and the data
+    files (not for eval.py's ``data=from_ckpt``, whose dataset comes from the checkpoint: eval.py checks the
+    merged config)."""
+    check_spreads(cfg)
     if "data" not in cfg or not isinstance(cfg.data, DictConfig) or cfg.data.get("_from_ckpt_", False):
         return
     check_data_files(cfg.data)

@@ -101,14 +101,18 @@ class PoseEvaluator(nn.Module):
     @torch.no_grad()
     def update(
         self, batch: dict[str, torch.Tensor], initial: torch.Tensor, hyps: torch.Tensor | None,
-        steps: torch.Tensor | None = None,
+        steps: torch.Tensor | None = None, flip_gap: torch.Tensor | None = None,
     ) -> None:
+        """One batch: the initial pose, hypotheses (B, H, 17, 3) or None, steps (B, K, H, 17, 3) or None and the
+        predictor's flip-pass gap (B, 17, 3), which the uncertainty needs when H >= 2."""
         target, action = batch["pose_3d"], batch["action"]
         preds = {INITIAL: initial}
         if hyps is not None:
             preds.update(self.reduce(hyps, batch, self.modes))
             if self.uncertainty is not None and hyps.shape[1] >= 2:
-                self.uncertainty.update(hyps, preds[REPORTED], target, batch["index"])
+                if flip_gap is None:
+                    raise ValueError("PoseEvaluator.update: the uncertainty of H >= 2 hypotheses needs flip_gap")
+                self.uncertainty.update(hyps, preds[REPORTED], target, batch["index"], flip_gap)
         for name, pred in preds.items():
             self.errors[name].update(pred, target, action)
             if self.scene_names:

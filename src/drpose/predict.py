@@ -5,7 +5,8 @@ Photos, videos and folders of images go through the 2D detector (BlazePose, :mod
 are. Output ``.npz`` (camera frame, millimetres, root-relative, Human3.6M-17 order in ``joint_names``), one
 entry per input frame: ``pose_3d`` (N, 17, 3) the refined pose, ``initial`` (N, 17, 3) the predictor's,
 ``hypotheses`` (N, H, 17, 3), ``spread`` (N, 17) mean distance of the hypotheses from their mean per joint
-(mm; 0 for H = 1), ``uncertainty`` (N, 17, only for H >= 2) the calibrated per-joint sigma in mm and
+(mm; 0 for H = 1), ``uncertainty`` (N, 17, only for H >= 2) the calibrated per-joint sigma in mm (of the stored calibration's spread:
+the hypotheses' and the predictor's flip passes' variance) and
 ``uncertainty_radius90`` (N, 17) the radius (mm) that holds the true joint with probability 0.9 under the
 calibration (docs/uncertainty.md), ``root`` (N, 3) the estimated camera-frame root (mm), ``valid`` (N,) and ``missing``
 (N, 17) from the missing-keypoint policy (docs/keypoints.md): invalid frames (no person found, too many
@@ -124,12 +125,12 @@ def lift(module: Any, x: torch.Tensor, camera: torch.Tensor, weights: torch.Tens
     from tqdm import tqdm
 
     sampler = OmegaConf.to_container(cfg.sampler, resolve=True)
-    parts: dict[str, list[torch.Tensor]] = {"initial": [], "root": [], "hyps": [], "refined": []}
+    parts: dict[str, list[torch.Tensor]] = {"initial": [], "root": [], "hyps": [], "refined": [], "flip_gap": []}
     bar = tqdm(total=len(x), desc="lifting", unit="frame", disable=not cfg.progress)
     for s in range(0, len(x), cfg.batch_size):
         sl = slice(s, s + cfg.batch_size)
         start = time.perf_counter()
-        initial, y_bar, y_bar_flipped = module.conditioning(x[sl])  # (B, 17, 3) metres each
+        initial, y_bar, y_bar_flipped, flip_gap = module.conditioning(x[sl])  # (B, 17, 3) metres each
         root = estimate_root(initial, x[sl], camera[sl], weights[sl])  # (B, 3)
         seconds["lifter"] += time.perf_counter() - start
         start = time.perf_counter()
@@ -141,7 +142,7 @@ def lift(module: Any, x: torch.Tensor, camera: torch.Tensor, weights: torch.Tens
             hyps, _ = module.hypotheses(batch, y_bar, y_bar_flipped, **sampler)
         refined = aggregate_jpma(hyps, x[sl], root, camera[sl]) if cfg.reduction == "aggregate" else average(hyps)
         seconds["refiner"] += time.perf_counter() - start
-        for k, v in zip(parts, (initial, root, hyps, refined)):
+        for k, v in zip(parts, (initial, root, hyps, refined, flip_gap)):
             parts[k].append(v)
         bar.update(len(initial))
     bar.close()
@@ -187,7 +188,8 @@ def predict(cfg: DictConfig) -> tuple[dict[str, np.ndarray], dict[str, float]]:
         "crop_origin": framing.origin.astype(np.float32), "crop_size": framing.size.astype(np.float32),
     }
     if hyps.shape[1] >= 2:  # the checkpoint's calibration for this K applied to the spread (docs/uncertainty.md)
-        sigma, radius90 = joint_uncertainty(hyps, module.calibration, OmegaConf.to_container(cfg.sampler, resolve=True))
+        sigma, radius90 = joint_uncertainty(hyps, res["flip_gap"], module.calibration,
+                                            OmegaConf.to_container(cfg.sampler, resolve=True))
         out["uncertainty"], out["uncertainty_radius90"] = mm(sigma), mm(radius90)
     if inp.detections is not None:
         det = inp.detections

@@ -27,7 +27,7 @@ def sampling_fn(module: DRPoseModule, x: torch.Tensor, ids: torch.Tensor, H: int
     through ``DRPoseModule.conditioning`` and ``hypotheses`` as eval.py (either ``refiner.condition``)."""
     def run() -> torch.Tensor:
         with torch.inference_mode():
-            _, y_bar, y_bar_flipped = module.conditioning(x)  # (B, 17, 3) each
+            _, y_bar, y_bar_flipped, _ = module.conditioning(x)  # (B, 17, 3) each
             if naive:
                 s = module.test_sampler
                 return refine_naive(module.refiner, x, y_bar, module.diffusion, H=H, K=K, eta=s["eta"], flip=True,

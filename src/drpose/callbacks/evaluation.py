@@ -54,15 +54,15 @@ class PoseEvaluation(L.Callback):
 
     def on_test_batch_end(self, trainer: L.Trainer, pl_module: L.LightningModule, outputs: dict[str, Any],
                           batch: dict[str, torch.Tensor], batch_idx: int, dataloader_idx: int = 0) -> None:
-        initial, hyps, steps = outputs["initial"], outputs["hypotheses"], outputs["steps"]
+        initial, hyps, steps, flip_gap = (outputs[k] for k in ("initial", "hypotheses", "steps", "flip_gap"))
         if trainer.world_size > 1:  # drop the rows DistributedSampler repeated as padding
             keep = distributed_padding_mask(self.dataset.n, trainer.world_size, trainer.global_rank,
                                             batch_idx * self.batch_size, len(initial), device=initial.device)
             batch = {k: v[keep] for k, v in batch.items()}
-            initial = initial[keep]
+            initial, flip_gap = initial[keep], flip_gap[keep]
             hyps = None if hyps is None else hyps[keep]
             steps = None if steps is None else steps[keep]
-        self.evaluator.update(batch, initial, hyps, steps)
+        self.evaluator.update(batch, initial, hyps, steps, flip_gap)
         self._keep_figure_samples(batch, initial, hyps)
 
     def on_test_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:

@@ -5,7 +5,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any
+from typing import Any, NamedTuple
 
 import lightning as L
 import torch
@@ -15,6 +15,7 @@ from torchmetrics import MeanMetric
 from drpose.diffusion.reduction import average
 from drpose.diffusion.refine import refine
 from drpose.diffusion.schedule import GaussianDiffusion
+from drpose.geometry.skeleton import flip_pose
 from drpose.lit.common import (
     CONDITION_OF_OLD_CHECKPOINTS,
     check_condition,
@@ -31,6 +32,15 @@ from drpose.models.layers import zero_root
 VAL_SAMPLER = {"H": 1, "K": 1}
 # The keys of a sampler setting that are keyword arguments of refine (``stop`` is drpose.stopping's).
 SAMPLER_KEYS = ("method", "H", "K", "eta", "flip", "seed", "chunk_rows", "precision", "compile")
+
+
+class PredictorOutputs(NamedTuple):
+    """What the frozen predictor gives a batch of 2D poses, each (B, 17, 3) in metres."""
+
+    initial: torch.Tensor  # the initial pose, flip TTA: 1/2 (f(x) + flip f(flip x))
+    y_bar: torch.Tensor  # the conditioning of the normal pass (refiner.condition)
+    y_bar_flipped: torch.Tensor  # the conditioning of the mirrored pass
+    flip_gap: torch.Tensor  # f(x) - flip f(flip x): the passes' disagreement (the uncertainty's flip term)
 
 
 def sampler_kwargs(scfg: dict[str, Any]) -> dict[str, Any]:
@@ -119,11 +129,12 @@ class DRPoseModule(L.LightningModule):
         """The frozen predictor's pose with flip TTA (B, 17, 3)."""
         return self.conditioning(x)[0]
 
-    def conditioning(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """(initial pose with flip TTA, y_bar of the normal pass, y_bar of the mirrored pass), (B, 17, 3) each."""
+    def conditioning(self, x: torch.Tensor) -> "PredictorOutputs":
+        """The frozen predictor's outputs for 2D poses x (B, 17, 2), each (B, 17, 3) (:class:`PredictorOutputs`)."""
         with torch.no_grad():
             plain, mirrored = predictor_passes(self.predictor, x)
-        return (flip_mean(plain, mirrored), *conditioning(plain, mirrored, self.condition))
+        return PredictorOutputs(flip_mean(plain, mirrored), *conditioning(plain, mirrored, self.condition),
+                                plain - flip_pose(mirrored))
 
     def hypotheses(self, batch: dict[str, torch.Tensor], y_bar: torch.Tensor,
                    y_bar_flipped: torch.Tensor | None = None, **kw: Any):
@@ -185,13 +196,13 @@ class DRPoseModule(L.LightningModule):
 
     # ---- evaluation: the predictions; drpose.callbacks.evaluation.PoseEvaluation scores them --------
     def predict_batch(self, batch: dict[str, torch.Tensor]):
-        """(initial (B, 17, 3), hypotheses (B, H, 17, 3) or None, steps (B, K, H, 17, 3) or None) of a test
-        batch, under the module's sampler settings (steps with ``return_steps``)."""
-        initial, y_bar, y_bar_flipped = self.conditioning(batch["pose_2d"])
+        """(initial (B, 17, 3), hypotheses (B, H, 17, 3) or None, steps (B, K, H, 17, 3) or None, flip_gap
+        (B, 17, 3)) of a test batch, under the module's sampler settings (steps with ``return_steps``)."""
+        pred = self.conditioning(batch["pose_2d"])
         if self.refiner is None:
-            return initial, None, None
-        return (initial, *self.hypotheses(batch, y_bar, y_bar_flipped))
+            return pred.initial, None, None, pred.flip_gap
+        return (pred.initial, *self.hypotheses(batch, pred.y_bar, pred.y_bar_flipped), pred.flip_gap)
 
     def test_step(self, batch: dict[str, torch.Tensor], batch_idx: int) -> dict[str, torch.Tensor | None]:
-        initial, hyps, steps = self.predict_batch(batch)
-        return {"initial": initial, "hypotheses": hyps, "steps": steps}
+        initial, hyps, steps, flip_gap = self.predict_batch(batch)
+        return {"initial": initial, "hypotheses": hyps, "steps": steps, "flip_gap": flip_gap}

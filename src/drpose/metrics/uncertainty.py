@@ -4,7 +4,12 @@ calibration error, rank correlation with the error, and sparsification (docs/unc
 Predictive distribution: per joint, an isotropic 3D Gaussian centred on the reported pose,
 ``N(pose_j, (s_j sigma_j)^2 I_3)``, where ``sigma_j`` is the unbiased per-coordinate standard deviation
 of the H hypotheses around their mean (pooled over x, y, z: ``sum_h ||y_hj - mean_j||^2 / (3 (H - 1))``)
-and ``s_j`` the calibration scale (1 when uncalibrated). The error radius over sigma then follows a chi
+and ``s_j`` the calibration scale (1 when uncalibrated). With the spread ``hypotheses+flip`` (the default,
+:data:`SPREADS`), ``sigma_j^2`` also holds the disagreement of the frozen predictor's two flip passes, taken as a
+two-member ensemble: ``sigma_j^2 = sigma_hyp,j^2 + ||f(x)_j - flip(f(flip x))_j||^2 / 6`` (the unbiased
+per-coordinate variance of two values, pooled over x, y, z; the law of total variance over the passes). The
+diffusion hypotheses see both passes averaged at every step, so that disagreement never reaches their spread.
+The error radius over sigma then follows a chi
 distribution with 3 degrees of freedom, so each joint gets a continuous probability integral transform
 ``u = F_chi3(err / (s sigma))``: the confidence level of the smallest ball around the pose that holds the
 ground truth. Quantile calibration (Kuleshov et al. 2018, "Accurate uncertainties for deep learning
@@ -47,6 +52,30 @@ def hypothesis_sigma(hyps: torch.Tensor) -> torch.Tensor:
         raise ValueError(f"hypothesis_sigma: needs H >= 2 hypotheses for a spread, got H={h}")
     dev = hyps - hyps.mean(dim=1, keepdim=True)  # (B, H, J, 3)
     return (dev.pow(2).sum(dim=(1, 3)) / (3 * (h - 1))).sqrt()  # (B, J)
+
+
+def flip_sigma(flip_gap: torch.Tensor) -> torch.Tensor:
+    """Per-coordinate std of the predictor's two flip passes per joint: ||f(x) - flip f(flip x)|| / sqrt 6 for
+    the gap (B, J, 3) between them: (B, J) (the :func:`hypothesis_sigma` of those two poses)."""
+    if flip_gap.ndim != 3 or flip_gap.shape[-1] != 3:
+        raise ValueError(f"flip_sigma: flip_gap must have shape (B, J, 3), got {tuple(flip_gap.shape)}")
+    return torch.linalg.vector_norm(flip_gap, dim=-1) / math.sqrt(6.0)
+
+
+# Spread name -> sigma (N, J) from the hypotheses' sigma and the flip passes' sigma (docs/uncertainty.md).
+SPREADS = {
+    "hypotheses": lambda hyp, flip: hyp,
+    "hypotheses+flip": lambda hyp, flip: (hyp.pow(2) + flip.pow(2)).sqrt(),
+}
+DEFAULT_SPREAD = "hypotheses+flip"  # chosen on the CMU validation person (docs/results.md#uncertainty)
+SPREAD_OF_OLD_ENTRIES = "hypotheses"  # calibrations stored before the spread was recorded
+
+
+def spread_sigma(sigma_hypotheses: torch.Tensor, sigma_flip: torch.Tensor, spread: str) -> torch.Tensor:
+    """The predictive sigma of spread ``spread`` (a key of :data:`SPREADS`) from its two parts, same shape."""
+    if spread not in SPREADS:
+        raise ValueError(f"unknown uncertainty spread {spread!r}; expected one of {sorted(SPREADS)}")
+    return SPREADS[spread](sigma_hypotheses, sigma_flip)
 
 
 def chi3_cdf(r: torch.Tensor) -> torch.Tensor:
@@ -238,8 +267,12 @@ def summarize(sigma: torch.Tensor, error: torch.Tensor, scale: torch.Tensor | fl
     return out
 
 
+# What UncertaintyMetric gathers per non-root joint (mm); :func:`spread_sigma` combines the two sigmas.
+PARTS = ("sigma_hypotheses", "sigma_flip", "error", "root_distance")
+
+
 class UncertaintyMetric(Metric):
-    """Per-joint spread sigma and error (mm) of the reported pose for every non-root joint, DDP-correct.
+    """Per-joint spreads and error (mm) of the reported pose for every non-root joint, DDP-correct.
 
     Rank correlation and sparsification need all values, so the states are "cat" states (gathered from
     every process); ``compute()`` returns them sorted by dataset row, so the result does not depend on
@@ -254,29 +287,33 @@ class UncertaintyMetric(Metric):
         super().__init__(**kwargs)
         self.root = int(root)
         self.scale = float(scale)
-        for name in ("sigma", "error", "root_distance", "row"):
+        for name in (*PARTS, "row"):
             self.add_state(name, default=[], dist_reduce_fx="cat")
 
     def update(self, hyps: torch.Tensor, pred: torch.Tensor, target: torch.Tensor, row: torch.Tensor,
-               mask: torch.Tensor | None = None) -> None:
-        """hyps (B, H, J, 3), reported pose pred and target (B, J, 3) in metres, dataset row (B,) int."""
+               flip_gap: torch.Tensor, mask: torch.Tensor | None = None) -> None:
+        """hyps (B, H, J, 3), reported pose pred, target and the predictor's flip-pass gap f(x) - flip f(flip x)
+        (B, J, 3) in metres, dataset row (B,) int."""
         b, _, j, _ = hyps.shape if hyps.ndim == 4 else (None,) * 4
-        if b is None or pred.shape != (b, j, 3) or target.shape != (b, j, 3) or row.shape != (b,):
-            raise ValueError(f"UncertaintyMetric.update: expected hyps (B, H, J, 3), pred and target (B, J, 3) and "
-                             f"row (B,), got {tuple(hyps.shape)}, {tuple(pred.shape)}, {tuple(target.shape)}, {tuple(row.shape)}")
+        if b is None or any(t.shape != (b, j, 3) for t in (pred, target, flip_gap)) or row.shape != (b,):
+            raise ValueError(f"UncertaintyMetric.update: expected hyps (B, H, J, 3), pred, target and flip_gap "
+                             f"(B, J, 3) and row (B,), got {tuple(hyps.shape)}, {tuple(pred.shape)}, "
+                             f"{tuple(target.shape)}, {tuple(flip_gap.shape)}, {tuple(row.shape)}")
         keep = torch.ones(b, dtype=torch.bool, device=hyps.device) if mask is None else mask
         joints = [k for k in range(j) if k != self.root]
-        hyps, pred, target = (t[keep].to(torch.float64) * self.scale for t in (hyps, pred, target))
-        self.sigma.append(hypothesis_sigma(hyps)[:, joints])  # (b, J-1) mm
+        hyps, pred, target, flip_gap = (t[keep].to(torch.float64) * self.scale for t in (hyps, pred, target, flip_gap))
+        self.sigma_hypotheses.append(hypothesis_sigma(hyps)[:, joints])  # (b, J-1) mm
+        self.sigma_flip.append(flip_sigma(flip_gap)[:, joints])  # (b, J-1) mm
         self.error.append(torch.linalg.vector_norm(pred - target, dim=-1)[:, joints])
         self.root_distance.append(torch.linalg.vector_norm(pred - pred[:, self.root : self.root + 1], dim=-1)[:, joints])
         self.row.append(row[keep].to(torch.int64))
 
     def compute(self) -> dict[str, torch.Tensor]:
-        """``sigma``, ``error``, ``root_distance`` (N, J-1) mm and ``row`` (N,), in dataset-row order."""
+        """``sigma_hypotheses``, ``sigma_flip``, ``error``, ``root_distance`` (N, J-1) mm and ``row`` (N,), in
+        dataset-row order."""
         if isinstance(self.row, list) and not self.row:
             raise RuntimeError("UncertaintyMetric.compute: no poses were counted (needs H >= 2 hypotheses)")
         row = dim_zero_cat(self.row)
         order = row.argsort(stable=True)
-        out = {k: dim_zero_cat(getattr(self, k))[order] for k in ("sigma", "error", "root_distance")}
+        out = {k: dim_zero_cat(getattr(self, k))[order] for k in PARTS}
         return {**out, "row": row[order]}
