@@ -190,7 +190,8 @@ def uncertainty_results(evaluator: Any, calibration: dict[str, Any] | None, cfg:
 
 def save_uncertainty_figures(res: dict[str, Any], arrays: dict[str, torch.Tensor], scale: torch.Tensor | None,
                              folder: Path, loggers: list[Any], split: str) -> list[Path]:
-    """reliability.png and sparsification.png (with the root-distance baseline) in ``folder`` and to W&B."""
+    """reliability.png and sparsification.png (with the root-distance baseline, and the hypotheses' spread alone
+    when the applied spread adds the flip term) in ``folder`` and to W&B."""
     from drpose import vis_uncertainty as vu
     from drpose.metrics.uncertainty import sparsification
 
@@ -199,9 +200,12 @@ def save_uncertainty_figures(res: dict[str, Any], arrays: dict[str, torch.Tensor
     vu.plot_reliability(res["levels"], res["observed_raw"], res["observed"], res["ece_raw"], res["ece"], rel,
                         title=f"reliability ({split}, {arrays['error'].numel()} joints)")
     sp = res["sparsification"]
-    base = sparsification(arrays["error"], arrays["root_distance"])["curve"]
-    vu.plot_sparsification(sp["fraction"], sp["curve"], sp["oracle"], res["ause"], spa,
-                           baselines={"distance from the root": base}, title=f"sparsification ({split})")
+    others = {"distance from the root": arrays["root_distance"]}
+    if not torch.equal(arrays["sigma"], arrays["sigma_hypotheses"]):
+        others["hypotheses' spread alone"] = arrays["sigma_hypotheses"]
+    curves = {name: sparsification(arrays["error"], value)["curve"] for name, value in others.items()}
+    vu.plot_sparsification(sp["fraction"], sp["curve"], sp["oracle"], res["ause"], spa, baselines=curves,
+                           title=f"sparsification ({split})")
     for lg in loggers:
         if hasattr(lg, "log_image"):
             lg.log_image(key="test/uncertainty", images=[str(rel), str(spa)], caption=[rel.stem, spa.stem])

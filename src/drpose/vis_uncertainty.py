@@ -50,7 +50,7 @@ def plot_sparsification(fraction: Any, curve: Any, oracle: Any, ause: float, pat
     """Mean error (mm) of the joints kept after discarding the most uncertain fraction, with the oracle's."""
     fig, ax = _figure((4.8, 3.6))
     x = _np(fraction)
-    ax.plot(x, _np(curve), color="tab:blue", label=f"by hypothesis spread (AUSE {ause:.1f} mm)")
+    ax.plot(x, _np(curve), color="tab:blue", label=f"by the calibrated uncertainty (AUSE {ause:.1f} mm)")
     colours = cycle(("tab:orange", "tab:green", "tab:purple", "tab:brown"))
     for name, values in (baselines or {}).items():
         ax.plot(x, _np(values), linestyle="--", linewidth=1, color=next(colours), label=f"by {name}")
