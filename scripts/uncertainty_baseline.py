@@ -5,7 +5,8 @@ Spearman and AUSE (mm) of ``sigma_px[j]`` from the 2D file's ``metadata.noise`` 
 ties at average ranks / discarded at their mean error) against the run's per-joint errors in
 ``uncertainty.npz``, next to the run's own spread and root-distance numbers from the same file
 (docs/uncertainty.md). With a checkpoint, its stored calibration for the run's K is applied to the saved
-spread (of the calibration's definition) with the function eval.py uses (``calibrated/*``: what ``eval.calibrate=stored`` reports).
+spread of that calibration's definition with the function eval.py uses (``calibrated/*``: what
+``eval.calibrate=stored`` reports).
 """
 
 from __future__ import annotations

@@ -74,7 +74,8 @@ def test_train_stores_calibration_and_eval_applies_it(tmp_path):
     again = _eval(tmp_path / "e2", str(new), "sampler.K=1")
     assert again["uncertainty/calibration"].startswith(fit["uncertainty/fit"]["kind"])
     assert fit["uncertainty/fit"]["spread"] == again["uncertainty/spread"] == "hypotheses"
-    assert again["uncertainty/spearman_joint_raw"] == pytest.approx(again["uncertainty/baseline/hypotheses/spearman_joint"])
+    raw = again["uncertainty/spearman_joint_raw"]
+    assert raw == pytest.approx(again["uncertainty/baseline/hypotheses/spearman_joint"])
     assert again["j_agg/mpjpe"] == pytest.approx(k1["j_agg/mpjpe"], abs=1e-9)
     # Never on the test split; H = 1 has no spread, so no uncertainty keys.
     with pytest.raises(ValueError, match="validation split only"):

@@ -5,9 +5,10 @@ and its storage in ``refiner.ckpt`` (docs/uncertainty.md).
 A checkpoint's ``calibration`` is ``{"K<K>": entry}``, one entry per number of sampling steps K (the
 spread grows with K), each of plain floats, ints, strings and lists (loads with ``weights_only=True``):
 ``kind``, ``spread`` (the sigma it scales, a key of :data:`~drpose.metrics.uncertainty.SPREADS`; absent in
-entries written before it existed, read as ``hypotheses``), ``scale`` (one float per non-root joint), ``radius_map`` (the knots of the error shape, or None
-for chi-3; absent in entries written before it existed), ``H``, ``K``, ``method``, ``eta``, ``split``,
-``n_poses``, ``folds`` and ``heldout`` (held-out validation ECE, and NLL, of every candidate fit).
+entries written before it existed, read as ``hypotheses``), ``scale`` (one float per non-root joint),
+``radius_map`` (the knots of the error shape, or None for chi-3; absent in entries written before it existed),
+``H``, ``K``, ``method``, ``eta``, ``split``, ``n_poses``, ``folds`` and ``heldout`` (held-out validation ECE,
+and NLL, of every candidate fit).
 """
 
 from __future__ import annotations
@@ -67,7 +68,8 @@ def stored_calibration(calibration: dict[str, Any] | None, sampler: dict[str, An
         return None, None, None, "none: the checkpoint stores no calibration (scale 1)"
     entry = calibration.get(key)
     if entry is None:
-        return None, None, None, f"none: the checkpoint stores calibrations for {sorted(calibration)}, not {key} (scale 1)"
+        why = f"none: the checkpoint stores calibrations for {sorted(calibration)}, not {key} (scale 1)"
+        return None, None, None, why
     for name in ("H", "method", "eta"):  # entries written before the sampler.method rename lack "method"
         if name in sampler and name in entry and entry[name] != sampler[name]:
             log.warning("calibration %s was fitted with %s=%s, this eval uses %s=%s", key, name, entry.get(name), name, sampler[name])
@@ -241,8 +243,8 @@ def calibrate_after_training(ckpt_path: Path, cfg: DictConfig, run_dir: Path) ->
     entries, is_zero = {}, True
     for k in ks:
         arrays, is_zero = validation_arrays(module, dm, cfg, run_dir, {**sampler, "K": k})
-        entries[f"K{k}"] = fit_entry(arrays, {**sampler, "K": k}, "val", spread)
+        entry = entries[f"K{k}"] = fit_entry(arrays, {**sampler, "K": k}, "val", spread)
         log.info("calibration K=%d of the %s spread on %d validation poses: %s, scale %s", k, spread,
-                 entries[f"K{k}"]["n_poses"], entries[f"K{k}"]["kind"], [round(s, 2) for s in entries[f"K{k}"]["scale"]])
+                 entry["n_poses"], entry["kind"], [round(s, 2) for s in entry["scale"]])
     if is_zero:
         store_calibration(ckpt_path, ckpt_path, entries)

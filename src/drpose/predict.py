@@ -5,8 +5,8 @@ Photos, videos and folders of images go through the 2D detector (BlazePose, :mod
 are. Output ``.npz`` (camera frame, millimetres, root-relative, Human3.6M-17 order in ``joint_names``), one
 entry per input frame: ``pose_3d`` (N, 17, 3) the refined pose, ``initial`` (N, 17, 3) the predictor's,
 ``hypotheses`` (N, H, 17, 3), ``spread`` (N, 17) mean distance of the hypotheses from their mean per joint
-(mm; 0 for H = 1), ``uncertainty`` (N, 17, only for H >= 2) the calibrated per-joint sigma in mm (of the stored calibration's spread:
-the hypotheses' and the predictor's flip passes' variance) and
+(mm; 0 for H = 1), ``uncertainty`` (N, 17, only for H >= 2) the calibrated per-joint sigma in mm (of the
+stored calibration's spread: the hypotheses' and the predictor's flip passes' variance) and
 ``uncertainty_radius90`` (N, 17) the radius (mm) that holds the true joint with probability 0.9 under the
 calibration (docs/uncertainty.md), ``root`` (N, 3) the estimated camera-frame root (mm), ``valid`` (N,) and ``missing``
 (N, 17) from the missing-keypoint policy (docs/keypoints.md): invalid frames (no person found, too many

@@ -129,7 +129,7 @@ class DRPoseModule(L.LightningModule):
         """The frozen predictor's pose with flip TTA (B, 17, 3)."""
         return self.conditioning(x)[0]
 
-    def conditioning(self, x: torch.Tensor) -> "PredictorOutputs":
+    def conditioning(self, x: torch.Tensor) -> PredictorOutputs:
         """The frozen predictor's outputs for 2D poses x (B, 17, 2), each (B, 17, 3) (:class:`PredictorOutputs`)."""
         with torch.no_grad():
             plain, mirrored = predictor_passes(self.predictor, x)
