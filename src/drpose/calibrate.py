@@ -27,6 +27,7 @@ from drpose.loading import load_drpose
 from drpose.metrics.calibration import choose_calibration
 from drpose.metrics.uncertainty import (
     DEFAULT_SPREAD,
+    SPREAD_DEFINITIONS,
     SPREAD_OF_OLD_ENTRIES,
     error_radius,
     flip_sigma,
@@ -38,17 +39,10 @@ from drpose.trainers import evaluation_pass
 
 log = logging.getLogger("drpose")
 CALIBRATE_MODES = ("stored", "fit", "none")
-SPREAD_TEXT = {
-    "hypotheses": "the unbiased per-coordinate std of the H hypotheses around their mean",
-    "hypotheses+flip": "sqrt(the H hypotheses' unbiased per-coordinate variance around their mean + the predictor's "
-                       "flip passes' variance ||f(x) - flip f(flip x)||^2 / 6)",
-}
-
-
 def definition(spread: str) -> str:
     """``uncertainty/definition`` of a spread (docs/uncertainty.md#predictive-distribution)."""
     return (f"per non-root joint, a distribution of the error radius around j_agg of scale sigma = scale x "
-            f"{SPREAD_TEXT[spread]}: isotropic 3D Gaussian (chi-3 radius), or with a radius map the validation "
+            f"{SPREAD_DEFINITIONS[spread]}: isotropic 3D Gaussian (chi-3 radius), or with a radius map the validation "
             f"quantiles of err / sigma; ECE: quantile calibration over p = 0.01..0.99 of the PIT")
 
 

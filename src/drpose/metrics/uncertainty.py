@@ -67,6 +67,12 @@ SPREADS = {
     "hypotheses": lambda hyp, flip: hyp,
     "hypotheses+flip": lambda hyp, flip: (hyp.pow(2) + flip.pow(2)).sqrt(),
 }
+# The same in words (results.json's uncertainty/definition).
+SPREAD_DEFINITIONS = {
+    "hypotheses": "the unbiased per-coordinate std of the H hypotheses around their mean",
+    "hypotheses+flip": "sqrt(the H hypotheses' unbiased per-coordinate variance around their mean + the predictor's "
+                       "flip passes' variance ||f(x) - flip f(flip x)||^2 / 6)",
+}
 DEFAULT_SPREAD = "hypotheses+flip"  # chosen on the CMU validation person (docs/results.md#uncertainty)
 SPREAD_OF_OLD_ENTRIES = "hypotheses"  # calibrations stored before the spread was recorded
 
