@@ -60,7 +60,7 @@ clean:
 table5:
 	@test -n "$(CKPT)" || (echo "usage: make table5 CKPT=<refiner.ckpt>"; exit 2)
 	$(PY) eval.py -m experiment=table5 ckpt_path=$(CKPT) $(ARGS)
-	@d="$$(ls -td multirun/table5/*/* | head -1)"; $(PY) -m drpose.tables table5 "$$d" --plot "$$d/error_vs_hk.png"
+	@d="$$(ls -td multirun/table5/*/* | head -1)"; $(PY) -m drpose.reporting.sweep_tables table5 "$$d" --plot "$$d/error_vs_hk.png"
 
 # The CMU real-motion benchmark, both protocols (docs/results.md).
 reproduce-cmu:

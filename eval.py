@@ -1,6 +1,6 @@
 """Thin wrapper: `python eval.py ...` = `drpose-eval ...` (see README)."""
 
-from drpose.eval import main
+from drpose.cli.eval import main
 
 if __name__ == "__main__":
     main()

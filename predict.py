@@ -1,6 +1,6 @@
 """Thin wrapper: `python predict.py ...` = `drpose-predict ...` (see README)."""
 
-from drpose.predict import main
+from drpose.cli.predict import main
 
 if __name__ == "__main__":
     main()

@@ -1,6 +1,6 @@
 """Thin wrapper: `python train.py ...` = `drpose-train ...` (see README)."""
 
-from drpose.train import main
+from drpose.cli.train import main
 
 if __name__ == "__main__":
     main()

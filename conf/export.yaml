@@ -6,6 +6,8 @@ defaults:
   - hydra: default
 
 task_name: export
+# torch threads: auto = the free cores (drpose.threads; OMP_NUM_THREADS wins) or a number
+threads: auto
 ckpt_path: ???
 format: onnx        # registry drpose.export.cli.FORMATS
 out_dir: null       # default: the run folder (outputs/export/<date>/<time>)

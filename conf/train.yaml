@@ -26,7 +26,7 @@ ckpt_path: null
 callbacks: {}
 
 # The optimiser factory of both stages (params -> optimiser; instantiated with _partial_, as the
-# lightning-hydra-template does). Checkpoints store this config and may only name drpose classes (drpose.trust).
+# lightning-hydra-template does). Checkpoints store this config and may only name drpose classes (drpose.checkpoints.trust).
 optim:
   _target_: drpose.lit.common.PublishedAdam
   _partial_: true

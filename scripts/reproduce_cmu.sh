@@ -8,7 +8,7 @@
 # default) chooses the DDIM stopping step on the validation person (sampler.stop=fit) and reports K=100
 # both at the last and at that step; TABLE4=1 adds HTNet's Table 4 rows.
 # Every file goes to RESULTS (default docs/results); RESULTS/manifest.txt lists the files this invocation
-# wrote and `python -m drpose.results` builds RESULTS/tables.md from those alone (never from files of
+# wrote and `python -m drpose.reporting.cmu_tables` builds RESULTS/tables.md from those alone (never from files of
 # earlier runs). Wall time of each stage: RESULTS/reproduce_timing.csv. SKIP_TRAIN=1 reuses the training
 # runs already in RUNS (default outputs/cmu; the manifest says so).
 set -euo pipefail
@@ -65,12 +65,12 @@ train_run() {  # train_run <protocol> <seed> <run dir> <name> <overrides...>: tr
     rm -rf "$run"
     # shellcheck disable=SC2086  # TRAIN_ARGS is a list of overrides
     $PY train.py experiment=cmu data.keypoints="$kp" seed="$seed" hydra.run.dir="$run" "${QUIET[@]}" "$@" $TRAIN_ARGS
-    $PY -m drpose.results --stage-times "$run" $((SECONDS - start)) | while IFS=, read -r st sec; do
+    $PY -m drpose.reporting.cmu_tables --stage-times "$run" $((SECONDS - start)) | while IFS=, read -r st sec; do
       log_time "$kp" "$seed" "$run" "$st" "$sec"
     done
   fi
   keep "$run/results.json" "$name.json"
-  $PY -m drpose.results --validation "$run" > "$RESULTS/${name}_val.csv"
+  $PY -m drpose.reporting.cmu_tables --validation "$run" > "$RESULTS/${name}_val.csv"
   echo "${name}_val.csv" >> "$manifest"
 }
 
@@ -130,5 +130,5 @@ for kp in $PROTOCOLS; do
     fi
   done
 done
-$PY -m drpose.results "$RESULTS" > "$RESULTS/tables.md"
+$PY -m drpose.reporting.cmu_tables "$RESULTS" > "$RESULTS/tables.md"
 echo "tables: $RESULTS/tables.md (from the files in $manifest); timings: $timing"

@@ -18,8 +18,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from drpose.calibrate import stored_calibration
-from drpose.checkpoint import load_checkpoint
+from drpose.checkpoints.calibration import stored_calibration
+from drpose.checkpoints.stored import read_checkpoint
 from drpose.metrics.uncertainty import ause, spearman, spread_sigma, summarize
 
 USAGE = "usage: python scripts/uncertainty_baseline.py <eval run folder> <data_2d_*.npz> [<checkpoint>]"
@@ -41,7 +41,7 @@ def main(run: str, file_2d: str, ckpt: str | None = None) -> dict[str, float | s
     if ckpt is not None:
         results = json.loads((Path(run) / "results.json").read_text())
         sampler = {"K": results["K"], "H": results["H"]}
-        scale, radius_map, spread, note = stored_calibration(load_checkpoint(ckpt).get("calibration"), sampler)
+        scale, radius_map, spread, note = stored_calibration(read_checkpoint(ckpt).calibration, sampler)
         if scale is None:
             raise SystemExit(f"{ckpt}: {note}")
         if "sigma_flip" not in arrays.files and spread != "hypotheses":

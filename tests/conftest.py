@@ -37,7 +37,7 @@ def compose(config_name: str, tmp_path: Path, overrides: list[str]):
     from hydra.core.hydra_config import HydraConfig
     from omegaconf import open_dict
 
-    import drpose.config  # noqa: F401
+    import drpose.cli.hydra_config  # noqa: F401
 
     GlobalHydra.instance().clear()
     with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
@@ -73,7 +73,7 @@ TINY = (
 @pytest.fixture(scope="session")
 def tiny_refiner_ckpt(tmp_path_factory) -> Path:
     """A refiner.ckpt trained by the TINY configuration (MLP predictor, shallow SGCT), once per session."""
-    from drpose.train import train
+    from drpose.cli.train import train
 
     tmp = tmp_path_factory.mktemp("tiny_refiner")
     cfg = compose("train", tmp, [*TINY, "predictor=mlp", "refiner=sgct", "refiner.num_layers=2"])

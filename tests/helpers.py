@@ -10,15 +10,14 @@ from typing import Any
 
 import numpy as np
 import torch
-
 from matplotlib.figure import Figure
 
-from drpose import vis
 from drpose.data.dataset import PoseArrays
 from drpose.data.videopose import load_videopose_files, videopose_arrays
 from drpose.diffusion.noise import _check_ids, row_noise
 from drpose.geometry.cameras import Camera, _qrot
 from drpose.geometry.skeleton import BONES
+from drpose.vis import poses as vis
 
 
 def camera_to_world(x: np.ndarray, orientation, translation) -> np.ndarray:

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from drpose.cli_errors import reports_user_errors
+from drpose.cli.user_errors import reports_user_errors
 from drpose.errors import USER_ERROR_EXIT, UserError
 
 REPO = Path(__file__).resolve().parents[1]
@@ -33,7 +33,7 @@ def run_entry(module: str, tmp_path: Path, monkeypatch, capsys, *overrides: str)
     """``python <module>.py overrides...`` in this process; the stderr of a user error (exit code 2)."""
     import importlib
 
-    main = importlib.import_module(f"drpose.{module}").main
+    main = importlib.import_module(f"drpose.cli.{module}").main
     monkeypatch.setattr(sys, "argv", [f"{module}.py", *overrides, f"hydra.run.dir={tmp_path / 'run'}"])
     capsys.readouterr()
     with pytest.raises(SystemExit) as exit_info:
@@ -98,14 +98,16 @@ def test_eval_train_and_prepare_mistakes(tmp_path, monkeypatch, capsys, fake_ckp
     from drpose.prepare.cli import main as prepare
 
     capsys.readouterr()
-    assert prepare(["check", str(tmp_path / "absent")]) == USER_ERROR_EXIT  # the sub-commands report their own
-    one_error_line(capsys.readouterr().err, str(tmp_path / "absent"))
-    assert prepare(["h36m", "--source", str(tmp_path / "no_h36m"), "--output", str(tmp_path / "out")]) == 2
-    one_error_line(capsys.readouterr().err, str(tmp_path / "no_h36m"))
     bvh = tmp_path / "walk.bvh"
     bvh.write_text("HIERARCHY\nROOT Hips\n{\n")  # cut short
-    assert prepare(["mocap", str(bvh), "--output", str(tmp_path / "out.npz")]) == USER_ERROR_EXIT
-    one_error_line(capsys.readouterr().err, str(bvh), "line 3")
+    for argv, *named in ((["check", str(tmp_path / "absent")], str(tmp_path / "absent")),
+                         (["h36m", "--source", str(tmp_path / "no_h36m"), "--output", str(tmp_path / "out")],
+                          str(tmp_path / "no_h36m")),
+                         (["mocap", str(bvh), "--output", str(tmp_path / "out.npz")], str(bvh), "line 3")):
+        with pytest.raises(SystemExit) as exit_info:  # the sub-commands share the commands' one error path
+            prepare(argv)
+        assert exit_info.value.code == USER_ERROR_EXIT
+        one_error_line(capsys.readouterr().err, *named)
 
 
 def test_user_error_is_one_line_and_a_bug_keeps_its_exception(capsys):
@@ -133,7 +135,7 @@ def run_cli(tmp_path: Path, argv: list[str], **env_vars: str) -> subprocess.Comp
 
 HYDRA_APP = """
 import os, hydra
-from drpose.cli_errors import reports_user_errors
+from drpose.cli.user_errors import reports_user_errors
 from drpose.errors import UserError
 
 @hydra.main(version_base="1.3", config_path=None)

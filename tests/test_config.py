@@ -114,30 +114,31 @@ def _old_style(cfg: dict) -> dict:
 
 
 def test_upgrade_stored_cfg_renames_old_keys():
-    from drpose.runner import upgrade_stored_cfg
+    from drpose.checkpoints.stored import upgrade_config
 
     old = {"predictor": {"name": "dcgct", "ckpt": None, "loss": "weighted_mpjpe", "dim": 160},
            "stages": {"predictor": {"max_epochs": 5, "loss": "weighted_mpjpe"}, "refiner": {"max_epochs": 10}},
            "sampler": {"sampler": "ddim", "H": 10}, "optim": {"lr": 1e-3, "amsgrad": True}}
-    new = upgrade_stored_cfg(old)
+    new = upgrade_config(old)
     assert new["predictor"] == {"name": "dcgct", "dim": 160}
     assert new["stages"]["predictor"] == {"max_epochs": 5, "loss": "weighted_mpjpe", "ckpt": None}
     assert new["stages"]["refiner"] == {"max_epochs": 10}
     assert new["sampler"] == {"method": "ddim", "H": 10}
     assert new["optim"] == {"_target_": "drpose.lit.common.PublishedAdam", "_partial_": True, "lr": 1e-3, "amsgrad": True}
     assert old["predictor"]["ckpt"] is None and old["sampler"]["sampler"] == "ddim"  # the input is not changed
-    assert upgrade_stored_cfg(new) == new  # today's keys pass through unchanged
+    assert upgrade_config(new) == new  # today's keys pass through unchanged
 
 
 def test_checkpoint_with_old_keys_loads(tmp_path):
     import torch
 
-    from drpose.checkpoint import save_checkpoint
+    from drpose.checkpoints.files import save_checkpoint
+    from drpose.checkpoints.stored import stored_config
     from drpose.lit.build import drpose_module
     from drpose.lit.drpose_module import sampler_kwargs
-    from drpose.runner import load_drpose, to_dict
+    from drpose.lit.loading import load_drpose
 
-    cfg = to_dict(compose("train", tmp_path, ["predictor=mlp", "refiner=sgct", "refiner.num_layers=1"]))
+    cfg = stored_config(compose("train", tmp_path, ["predictor=mlp", "refiner=sgct", "refiner.num_layers=1"]))
     del cfg["stages"]["predictor"]["loss_by_predictor"]
     module = drpose_module(cfg)
     path = tmp_path / "old_refiner.ckpt"
@@ -146,7 +147,7 @@ def test_checkpoint_with_old_keys_loads(tmp_path):
     assert stored["predictor"] == {**cfg["predictor"], "inference_chunk": 4096}  # no ckpt, no loss
     assert stored["stages"]["predictor"]["ckpt"] is None and stored["sampler"]["method"] == "ddim"
     assert loaded.predictor.inference_chunk == 4096  # an old stored argument still reaches the model
-    assert sampler_kwargs(loaded.test_sampler)["method"] == "ddim"
+    assert sampler_kwargs(loaded.sampler)["method"] == "ddim"
     assert stored["optim"]["_target_"] == "drpose.lit.common.PublishedAdam"  # old optim: the published Adam
     for key, value in module.state_dict().items():
         assert torch.equal(loaded.state_dict()[key], value), key

@@ -67,12 +67,12 @@ def expected_y_bar(x: torch.Tensor, condition: str) -> tuple[torch.Tensor, torch
 
 def make_module(tmp_path, condition: str, pose: torch.Tensor, loss=None, **sampler):
     """A DRPoseModule of the toy parts, with the composed config's schedule and sampler settings."""
+    from drpose.checkpoints.stored import stored_config
     from drpose.diffusion.schedule import create_diffusion
     from drpose.lit.common import LOSSES
     from drpose.lit.drpose_module import DRPoseModule
-    from drpose.runner import to_dict
 
-    cfg = to_dict(compose("train", tmp_path, [*TINY, "refiner=sgct", "refiner.num_layers=1"]))
+    cfg = stored_config(compose("train", tmp_path, [*TINY, "refiner=sgct", "refiner.num_layers=1"]))
     return DRPoseModule(
         predictor=ToyPredictor(), refiner=RecordingRefiner(pose).eval(), diffusion=create_diffusion(**cfg["diffusion"]),
         loss=loss or LOSSES["weighted_mpjpe"], optimizer=None,
@@ -174,7 +174,7 @@ def test_unknown_condition_is_refused(tmp_path):
 def test_root_convention_zeroes_joint_0_and_keeps_the_other_joints(tmp_path):
     """A refiner whose output root is nonzero: joint 0 becomes 0, the other joints stay where the
     refiner put them (no shift by the predicted root), and the metrics follow that rule."""
-    from drpose.evaluator import PoseEvaluator
+    from drpose.evaluation.evaluator import PoseEvaluator
 
     g = torch.Generator().manual_seed(3)
     pose = torch.rand(1, 17, 3, generator=g) * 0.6 - 0.3
@@ -197,8 +197,8 @@ def test_root_convention_zeroes_joint_0_and_keeps_the_other_joints(tmp_path):
 
 
 def test_condition_is_stored_in_the_checkpoint_and_used_by_eval(tmp_path):
-    from drpose.runner import load_drpose
-    from drpose.train import train
+    from drpose.cli.train import train
+    from drpose.lit.loading import load_drpose
 
     cfg = compose("train", tmp_path, [*TINY, "refiner=sgct", "refiner.num_layers=1", "refiner.condition=paper",
                                       "predictor=mlp"])

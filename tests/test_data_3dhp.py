@@ -8,8 +8,6 @@ import torch
 from hydra.utils import instantiate
 from omegaconf import OmegaConf
 
-from conftest import compose
-
 from drpose.data.mpi3dhp import (
     MPI3DHP_TO_H36M,
     OUTDOOR_CAMERA,
@@ -21,6 +19,8 @@ from drpose.data.validation import PoseDataError
 from drpose.geometry.cameras import project_to_2d
 from drpose.geometry.skeleton import JOINT_NAMES, LEFT, RIGHT
 from drpose.protocols import MPI3DHP_JOINTS
+
+from conftest import compose
 
 # Pixels per mm and principal points, by hand: TS1-4 2048 px / 10 mm = 204.8; TS5-6 1920 / 10 = 1080 / 5.625 = 192.
 PINHOLE = {

@@ -10,11 +10,11 @@ import pytest
 import torch
 from hydra.utils import instantiate
 
-from conftest import compose
-
-import drpose.config  # noqa: F401  (registers the resolvers the configs use)
+import drpose.cli.hydra_config  # noqa: F401  (registers the resolvers the configs use)
 from drpose.data.cmu import CMUDataModule
 from drpose.geometry.cameras import project_to_2d
+
+from conftest import compose
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = Path(os.environ.get("DRPOSE_SHARED", REPO.parent / "shared"))

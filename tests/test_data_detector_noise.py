@@ -94,7 +94,7 @@ def test_limb_swaps_exchange_whole_pairs_with_expected_rate() -> None:
         expected = 1.0 - np.prod(1.0 - p / 2 * survive)
         assert abs(swapped.mean() - expected) < 0.15 * expected, (swapped.mean(), expected)
     # Joints outside the two limb pairs are never moved.
-    others = [j for j in range(17) if j not in sum((r + l for r, l in SWAP_LIMBS), ())]
+    others = [j for j in range(17) if j not in sum((right + left for right, left in SWAP_LIMBS), ())]
     np.testing.assert_array_equal(out[..., others, :], x[..., others, :])
 
 

@@ -11,8 +11,6 @@ import pytest
 from hydra.utils import get_class, instantiate
 from omegaconf import OmegaConf
 
-from conftest import compose
-
 from drpose.data.datamodule import PoseDataModule
 from drpose.data.detector_noise import DetectorNoiseConfig
 from drpose.data.mocap import MocapDataModule, recentre_clip, to_metres_z_up
@@ -21,6 +19,8 @@ from drpose.data.synthetic_motions import SyntheticConfig, generate_synthetic, s
 from drpose.data.validation import PoseDataError
 from drpose.geometry.calibration import packaged_h36m_cameras
 from drpose.geometry.skeleton import BONES
+
+from conftest import compose
 from helpers import bone_lengths
 
 REPO = Path(__file__).resolve().parents[1]

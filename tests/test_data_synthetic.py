@@ -12,8 +12,6 @@ import torch
 from hydra.utils import get_class, instantiate
 from omegaconf import OmegaConf
 
-from conftest import compose
-
 from drpose.data.datamodule import PoseDataModule
 from drpose.data.detector_noise import DetectorNoiseConfig
 from drpose.data.pose_file import read_pose_file_without_pickle
@@ -23,6 +21,8 @@ from drpose.data.validation import PoseDataError
 from drpose.geometry.calibration import packaged_h36m_cameras
 from drpose.geometry.cameras import project_to_2d
 from drpose.geometry.skeleton import BONES
+
+from conftest import compose
 from helpers import bone_lengths
 
 CLIPS = {"S1": 6, "S5": 6}

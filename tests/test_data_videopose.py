@@ -18,14 +18,14 @@ import torch
 from hydra.utils import instantiate
 from omegaconf import OmegaConf
 
-from conftest import compose
-
 from drpose.data.h36m import H36MDataModule
 from drpose.data.validation import PoseDataError
 from drpose.data.videopose import VideoPoseDataModule
 from drpose.geometry.calibration import load_cameras, packaged_h36m_cameras
 from drpose.geometry.cameras import project_to_2d
 from drpose.geometry.skeleton import H36M32_KEPT, flip_pose
+
+from conftest import compose
 from helpers import read_videopose
 
 CAMERAS = load_cameras(packaged_h36m_cameras())

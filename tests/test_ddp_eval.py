@@ -13,7 +13,7 @@ from conftest import REPO, TINY, compose
 
 
 def test_two_process_eval_matches_one(tmp_path):
-    from drpose.train import train
+    from drpose.cli.train import train
 
     ckpt = train(compose("train", tmp_path / "t", [*TINY, "predictor=mlp", "refiner=sgct"]))["checkpoint"]
     results = {}

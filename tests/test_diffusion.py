@@ -28,6 +28,7 @@ from drpose.diffusion import (
     splitmix64,
 )
 from drpose.geometry.skeleton import flip_pose
+
 from helpers import hypothesis_noise
 
 REPO = Path(__file__).resolve().parents[1]
@@ -416,7 +417,7 @@ def test_sampler_configs_are_refine_keywords():
     single = OmegaConf.merge(default, OmegaConf.load(REPO / "conf" / "sampler" / "single.yaml"))
     single.pop("defaults")
     for cfg in (default, single):
-        # `stop` picks the reported step (drpose.stopping) and is taken out before refine is called.
+        # `stop` picks the reported step (drpose.evaluation.stopping_step) and is taken out before refine is called.
         unknown = [k for k in cfg if k != "stop" and (k not in params or params[k].kind is not inspect.Parameter.KEYWORD_ONLY)]
         assert unknown == []
     assert (single.H, single.K) == (1, 1)

@@ -10,8 +10,9 @@ from pathlib import Path
 
 import torch
 
+from drpose.errors import DIVERGED_EXIT
+
 from conftest import REPO, TINY
-from drpose.callbacks.divergence import DIVERGED_EXIT
 
 
 def _train(tmp_path: Path, *extra: str) -> subprocess.CompletedProcess:
@@ -57,8 +58,8 @@ def test_checkpoint_io_refuses_non_finite_weights(tmp_path) -> None:
     """The last guard: Lightning's checkpoint writer never writes NaN weights over a checkpoint."""
     import pytest
 
-    from drpose.callbacks.divergence import TrainingDiverged
-    from drpose.checkpoint import AtomicCheckpointIO
+    from drpose.checkpoints.files import AtomicCheckpointIO
+    from drpose.errors import TrainingDiverged
 
     path = tmp_path / "last.ckpt"
     path.write_bytes(b"previous")

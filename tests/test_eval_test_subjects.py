@@ -11,6 +11,7 @@ import pytest
 
 from drpose.data.cmu import CMUDataModule
 from drpose.data.validation import PoseDataError
+
 from conftest import compose
 
 REPO = Path(__file__).resolve().parents[1]
@@ -52,7 +53,7 @@ def test_test_split_needs_only_the_test_subjects(tmp_path):
 
 
 def test_eval_on_a_test_only_folder(tmp_path, tiny_refiner_ckpt):
-    from drpose.eval import evaluate
+    from drpose.cli.eval import evaluate
 
     root = make_test_only_folder(tmp_path)
     cfg = compose("eval", tmp_path / "e", [f"ckpt_path={tiny_refiner_ckpt}", "data=cmu", f"data.root={root}",

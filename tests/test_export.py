@@ -11,7 +11,7 @@ import torch
 pytest.importorskip("onnxruntime", reason="onnxruntime not installed (pip install -e '.[export]')")
 pytest.importorskip("onnxscript", reason="onnxscript not installed (torch.onnx.export needs it; '.[export]')")
 
-from drpose.checkpoint import save_checkpoint  # noqa: E402
+from drpose.checkpoints.files import save_checkpoint  # noqa: E402
 from drpose.export.cli import export  # noqa: E402
 from drpose.export.onnx_runner import META_FILE, OnnxSampler  # noqa: E402
 from drpose.lit.build import drpose_module  # noqa: E402

@@ -17,7 +17,7 @@ MODES = ("initial", "p_agg", "j_agg", "oracle_p_best", "oracle_j_best")
 
 
 def _train(tmp_path, *extra):
-    from drpose.train import train
+    from drpose.cli.train import train
 
     cfg = compose("train", tmp_path, [*TINY, *extra])
     return train(cfg), cfg
@@ -52,7 +52,7 @@ def test_train_every_pair(tmp_path, predictor, refiner):
 
 
 def test_eval_reproduces_training_results(tmp_path):
-    from drpose.eval import evaluate
+    from drpose.cli.eval import evaluate
 
     train_results, _ = _train(tmp_path / "t")
     ckpt = train_results["checkpoint"]
@@ -65,7 +65,7 @@ def test_eval_reproduces_training_results(tmp_path):
 
 
 def test_eval_data_override_and_bad_key(tmp_path):
-    from drpose.eval import evaluate
+    from drpose.cli.eval import evaluate
 
     train_results, _ = _train(tmp_path / "t", "refiner=none")
     ckpt = train_results["checkpoint"]
@@ -80,8 +80,8 @@ def test_eval_data_override_and_bad_key(tmp_path):
 
 def test_eval_on_the_validation_split(tmp_path):
     """eval.split=val evaluates the validation people; MPJPE checked by hand on the predictor's output."""
-    from drpose.eval import evaluate
-    from drpose.runner import load_drpose
+    from drpose.cli.eval import evaluate
+    from drpose.lit.loading import load_drpose
 
     train_results, cfg = _train(tmp_path / "t", "refiner=none")
     base = [f"ckpt_path={train_results['checkpoint']}", "logger=none", "trainer.enable_progress_bar=false",
@@ -109,8 +109,8 @@ def test_eval_on_the_validation_split(tmp_path):
 
 
 def test_checkpoint_of_another_architecture_names_the_keys(tmp_path):
-    from drpose.checkpoint import load_checkpoint, save_checkpoint
-    from drpose.runner import load_drpose
+    from drpose.checkpoints.files import load_checkpoint, save_checkpoint
+    from drpose.lit.loading import load_drpose
 
     train_results, _ = _train(tmp_path, "predictor=mlp", "refiner=sgct")
     ckpt = load_checkpoint(train_results["checkpoint"])

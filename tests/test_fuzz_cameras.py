@@ -13,6 +13,7 @@ from hypothesis import example, given
 from hypothesis import strategies as st
 
 from drpose.geometry.calibration import load_cameras, packaged_h36m_cameras
+
 from fuzzing import assert_finite, check_file_contract, mutated, mutated_bytes
 
 SEED = json.loads(packaged_h36m_cameras().read_text())

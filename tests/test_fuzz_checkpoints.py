@@ -15,8 +15,10 @@ import torch
 from hypothesis import example, given
 from hypothesis import strategies as st
 
+from drpose.checkpoints.stored import stored_config
+from drpose.lit.loading import load_drpose
+
 from conftest import TINY, compose
-from drpose.runner import load_drpose, to_dict
 from fuzzing import check_file_contract, json_junk
 
 SMALL = [*TINY, "predictor=mlp", "predictor.hidden=16", "predictor.stages=1", "refiner=sgct", "refiner.dim=8",
@@ -28,7 +30,7 @@ def seeds(tmp_path_factory) -> dict[str, dict]:
     """An exported refiner checkpoint, an exported predictor checkpoint and a Lightning predictor checkpoint."""
     from drpose.lit.build import drpose_module, predictor_module
 
-    cfg = to_dict(compose("train", tmp_path_factory.mktemp("ckpt"), SMALL))
+    cfg = stored_config(compose("train", tmp_path_factory.mktemp("ckpt"), SMALL))
     torch.manual_seed(0)
     full = drpose_module(cfg).state_dict()
     pred = predictor_module(cfg).state_dict()

@@ -13,6 +13,7 @@ from hypothesis import example, given
 from hypothesis import strategies as st
 
 from drpose.inference import load_keypoints
+
 from fuzzing import assert_finite, check_file_contract, mutated, mutated_bytes
 
 N = 4

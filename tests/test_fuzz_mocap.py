@@ -11,9 +11,10 @@ import numpy as np
 import pytest
 from hypothesis import example, given
 
-from conftest import shared_dir
 from drpose.prepare.asf_amc import AsfAmcError, read_amc, read_asf
 from drpose.prepare.bvh import BvhError, read_bvh
+
+from conftest import shared_dir
 from fuzzing import assert_finite, check_contract, mutated_text
 
 RAW = shared_dir() / "data" / "cmu" / "raw"

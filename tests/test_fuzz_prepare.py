@@ -18,6 +18,7 @@ from hypothesis import strategies as st
 
 from drpose.prepare.h36m import CdfError, read_pose_cdf
 from drpose.prepare.mpi3dhp import read_annotations
+
 from fuzzing import assert_finite, check_file_contract, mutated, mutated_bytes
 
 h5py = pytest.importorskip("h5py")

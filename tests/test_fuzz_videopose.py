@@ -11,9 +11,10 @@ import numpy as np
 from hypothesis import example, given
 from hypothesis import strategies as st
 
-from drpose.geometry.calibration import load_cameras, packaged_h36m_cameras
 from drpose.data.validation import PoseDataError
 from drpose.data.videopose import load_videopose_files, videopose_arrays
+from drpose.geometry.calibration import load_cameras, packaged_h36m_cameras
+
 from fuzzing import assert_finite, check_contract, mutated, mutated_bytes
 
 CAMERAS = load_cameras(packaged_h36m_cameras())

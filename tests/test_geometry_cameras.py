@@ -15,6 +15,7 @@ from drpose.geometry.cameras import (
     world_to_camera,
 )
 from drpose.geometry.skeleton import flip_pose
+
 from helpers import bone_lengths, camera_to_world
 
 

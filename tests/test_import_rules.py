@@ -121,3 +121,50 @@ def test_no_import_cycles() -> None:
     inits = {module_name(f) for f in SRC.rglob("__init__.py")}
     graph = {k: {t for t in v if t not in inits} for k, v in graph.items() if k not in inits}
     assert cycles(graph) == []
+
+
+# The orchestration layer (docs/architecture.md#layout): each home may import only what lies below it.
+# The modules that are commands (they may import drpose.cli): cli/ itself and the argparse/Hydra mains.
+COMMANDS = ("drpose.cli", "drpose.prepare.cli", "drpose.export.cli", "drpose.bench", "drpose.animation.cli")
+FORBIDDEN = {
+    "checkpoints": ("drpose.lit", "drpose.evaluation", "drpose.cli", "drpose.reporting", "drpose.vis", "drpose.data"),
+    "lit": ("drpose.evaluation", "drpose.cli", "drpose.reporting"),
+    "evaluation": ("drpose.cli", "drpose.reporting"),
+    "reporting": ("drpose.lit", "drpose.evaluation", "drpose.cli", "drpose.data", "drpose.models", "drpose.diffusion",
+                  "drpose.checkpoints"),
+    "vis": ("drpose.lit", "drpose.evaluation", "drpose.cli", "drpose.checkpoints", "drpose.reporting"),
+    "metrics": ("drpose.lit", "drpose.evaluation", "drpose.cli", "drpose.checkpoints", "drpose.data", "drpose.models",
+                "drpose.diffusion", "drpose.inference"),
+    "cli/predict.py": ("drpose.evaluation",),  # predict shares the stored calibration through checkpoints/
+}
+
+
+def _hits(imported: set[str], prefixes: tuple[str, ...]) -> list[str]:
+    return sorted(m for m in imported if any(m == p or m.startswith(p + ".") for p in prefixes))
+
+
+@pytest.mark.parametrize("part", sorted(FORBIDDEN))
+def test_each_home_imports_only_what_lies_below_it(part: str) -> None:
+    files = modules(part.removesuffix(".py"))
+    assert files and all(f.is_file() for f in files)
+    bad = {str(f.relative_to(SRC)): _hits(drpose_imports(f), FORBIDDEN[part]) for f in files}
+    assert {k: v for k, v in bad.items() if v} == {}
+
+
+def test_only_commands_import_cli() -> None:
+    bad = {}
+    for f in SRC.rglob("*.py"):
+        name = module_name(f)
+        if any(name == c or name.startswith(c + ".") for c in COMMANDS):
+            continue
+        hits = _hits(drpose_imports(f), ("drpose.cli",))
+        if hits:
+            bad[name] = hits
+    assert bad == {}
+
+
+def test_at_most_eight_loose_modules_and_none_over_400_lines() -> None:
+    loose = sorted(f.name for f in SRC.glob("*.py") if f.name not in ("__init__.py", "__main__.py"))
+    assert len(loose) <= 8, loose
+    long = {str(f.relative_to(SRC)): n for f in SRC.rglob("*.py") if (n := len(f.read_text().splitlines())) > 400}
+    assert long == {}

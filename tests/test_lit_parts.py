@@ -27,11 +27,11 @@ def _lrs(optimizer_factory, epochs: int) -> list[float]:
 
 
 def test_optim_config_is_the_published_adam_schedule(tmp_path):
+    from drpose.checkpoints.stored import stored_config
     from drpose.lit.build import optimizer_from_cfg
     from drpose.lit.common import PublishedAdam
-    from drpose.runner import to_dict
 
-    ocfg = to_dict(compose("train", tmp_path, ["optim.lr=1e-3"]))["optim"]
+    ocfg = stored_config(compose("train", tmp_path, ["optim.lr=1e-3"]))["optim"]
     assert ocfg["_target_"] == "drpose.lit.common.PublishedAdam" and ocfg["_partial_"] is True
     factory = optimizer_from_cfg(ocfg)
     opt = factory([torch.nn.Parameter(torch.zeros(1))])
@@ -41,8 +41,11 @@ def test_optim_config_is_the_published_adam_schedule(tmp_path):
     by_hand = [1e-3, 1e-3 * 0.95, 1e-3 * 0.95**2, 1e-3 * 0.95**3, 1e-3 * 0.95**4, 1e-3 * 0.95**4 * 0.5,
                1e-3 * 0.95**5 * 0.5]
     assert _lrs(factory, 7) == pytest.approx(by_hand, rel=1e-12)
-    # A config stored before optim named its class (no _target_) gives the same optimiser.
-    old = optimizer_from_cfg({k: v for k, v in ocfg.items() if not k.startswith("_")})
+    # A config stored before optim named its class (no _target_), upgraded, gives the same optimiser.
+    from drpose.checkpoints.stored import upgrade_config
+
+    stored = {"predictor": {"name": "mlp"}, "optim": {k: v for k, v in ocfg.items() if not k.startswith("_")}}
+    old = optimizer_from_cfg(upgrade_config(stored)["optim"])
     assert _lrs(old, 7) == pytest.approx(by_hand, rel=1e-12)
 
 
@@ -84,16 +87,21 @@ def test_datamodule_fills_its_own_cache_of_flipped_rows(tmp_path, flip_train):
 def test_test_pass_sets_nothing_on_the_module_or_the_datamodule(tmp_path, tiny_refiner_ckpt):
     from hydra.utils import instantiate
 
-    from drpose.runner import load_drpose, run_test
+    from drpose.checkpoints.stored import read_checkpoint
+    from drpose.evaluation.test_run import run_test
+    from drpose.lit.loading import load_drpose
+    from drpose.settings import EvalSettings
 
-    module, stored = load_drpose(tiny_refiner_ckpt)
+    ckpt = read_checkpoint(tiny_refiner_ckpt)
+    module, stored = load_drpose(ckpt)
     dm = instantiate(stored["data"])
     before_module, before_dm = dict(vars(module)), dict(vars(dm))
     sampler_before = dict(module.sampler)
     cfg = compose("eval", tmp_path, [f"ckpt_path={tiny_refiner_ckpt}", "sampler.H=3", "sampler.K=2", "logger=none",
                                      "trainer.enable_progress_bar=false", "eval.figures=2", "eval.per_step=true",
                                      "eval.split=val"])
-    results = run_test(module, dm, cfg, tmp_path / "run", extra={"checkpoint": str(tiny_refiner_ckpt), "data": {}})
+    settings = EvalSettings.from_config(cfg.eval, cfg.sampler)
+    results = run_test(module, dm, ckpt, settings, cfg, tmp_path / "run", extra={"data": {}})
     assert results["split"] == "val" and results["H"] == 3 and len(results["per_step/j_agg/mpjpe"]) == 2
     assert len(list((tmp_path / "run" / "figures").glob("sample_*.png"))) == 2
     assert module.sampler == sampler_before and module.sampler["H"] != 3
@@ -104,10 +112,10 @@ def test_test_pass_sets_nothing_on_the_module_or_the_datamodule(tmp_path, tiny_r
 
 
 def test_with_sampler_shares_the_networks_and_leaves_the_module(tmp_path):
+    from drpose.checkpoints.stored import stored_config
     from drpose.lit.build import drpose_module
-    from drpose.runner import to_dict
 
-    module = drpose_module(to_dict(compose("train", tmp_path, SMALL)))
+    module = drpose_module(stored_config(compose("train", tmp_path, SMALL)))
     other = module.with_sampler({**module.sampler, "H": 7, "return_steps": True})
     assert other.sampler["H"] == 7 and module.sampler["H"] == 2 and "return_steps" not in module.sampler
     assert other.predictor is module.predictor and other.refiner is module.refiner
@@ -115,12 +123,13 @@ def test_with_sampler_shares_the_networks_and_leaves_the_module(tmp_path):
 
 
 def test_stored_optim_target_is_checked_and_old_lightning_checkpoints_load(tmp_path):
-    from drpose.checkpoint import save_checkpoint
+    from drpose.checkpoints.files import save_checkpoint
+    from drpose.checkpoints.stored import stored_config
+    from drpose.checkpoints.trust import UntrustedCheckpoint
     from drpose.lit.build import drpose_module
-    from drpose.runner import load_drpose, to_dict
-    from drpose.trust import UntrustedCheckpoint
+    from drpose.lit.loading import load_drpose
 
-    cfg = to_dict(compose("train", tmp_path, SMALL))
+    cfg = stored_config(compose("train", tmp_path, SMALL))
     torch.manual_seed(0)
     module = drpose_module(cfg)
     crafted = {**cfg, "optim": {**cfg["optim"], "_target_": "torch.optim.SGD"}}
@@ -165,11 +174,11 @@ def _reachable(start: str) -> set[str]:
     return seen
 
 
-@pytest.mark.parametrize("module", ["drpose.calibrate", "drpose.loading", "drpose.trainers", "drpose.lit.build",
-                                    "drpose.callbacks.evaluation"])
+@pytest.mark.parametrize("module", ["drpose.evaluation.uncertainty", "drpose.lit.loading", "drpose.lit.trainer", "drpose.lit.build",
+                                    "drpose.evaluation.callback"])
 def test_no_import_runs_back_to_the_runner(module):
     """The calibrate <-> runner cycle (lazy imports of runner inside calibrate) is gone: the runner imports
     calibrate, loading and trainers; none of them reaches the runner again."""
     reach = _reachable(module)
-    assert "drpose.runner" not in reach and module not in reach
-    assert "drpose.calibrate" in _reachable("drpose.runner")
+    assert "drpose.evaluation.test_run" not in reach and module not in reach
+    assert "drpose.evaluation.uncertainty" in _reachable("drpose.evaluation.test_run")

@@ -13,7 +13,13 @@ from drpose.geometry.skeleton import FLIP_PERM, NUM_JOINTS
 from drpose.models import build_predictor, build_refiner
 from drpose.models.dcgct import PartitionGraphConv
 from drpose.models.graph import (
-    bone_adjacency, chebyshev_basis, distance_to, graph_conv, htnet_adjacency, stgcn_partitions, sym_normalize,
+    bone_adjacency,
+    chebyshev_basis,
+    distance_to,
+    graph_conv,
+    htnet_adjacency,
+    stgcn_partitions,
+    sym_normalize,
 )
 from drpose.models.htnet import LimbPooling, ModulatedGraphConv
 from drpose.models.layers import DropPath, JointSelfAttention, sinusoidal_embedding

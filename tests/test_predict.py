@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import pytest
 
 from conftest import compose
 
@@ -24,7 +23,7 @@ def keypoint_file(tmp_path, n=7):
 
 
 def run_predict(tmp_path, ckpt, *extra):
-    from drpose.predict import predict
+    from drpose.cli.predict import predict
 
     tmp_path.mkdir(parents=True, exist_ok=True)
     path, xy, conf = keypoint_file(tmp_path)
@@ -58,11 +57,13 @@ def test_batching_does_not_change_the_prediction(tmp_path, tiny_refiner_ckpt):
 def test_uncertainty_applies_the_stored_scale_and_radius_map(tmp_path, tiny_refiner_ckpt):
     """A hand-made K=2 calibration (scale 2, knots 0..4 evenly at levels 0..1): uncertainty = 2 x the
     hypotheses' per-coordinate std, computed here from the written hypotheses; radius90 = 3.6 x that."""
-    from drpose.calibrate import store_calibration
+    from drpose.checkpoints.calibration import store_calibration
+    from drpose.checkpoints.files import load_checkpoint
 
     entry = {"kind": "hand", "scale": [2.0] * 16, "radius_map": np.linspace(0, 4, 201).tolist(), "H": 2, "K": 2,
              "method": "ddim", "eta": 1.0, "split": "val", "n_poses": 1, "folds": 2, "heldout": {}}
-    ckpt = store_calibration(tiny_refiner_ckpt, tmp_path / "calibrated.ckpt", {"K2": entry})
+    ckpt = tmp_path / "calibrated.ckpt"
+    store_calibration(load_checkpoint(tiny_refiner_ckpt), ckpt, {"K2": entry})
     (out, _), _, _ = run_predict(tmp_path / "run", ckpt)
     hyps = out["hypotheses"].astype(np.float64)  # (N, 2, 17, 3) mm
     std = np.sqrt(((hyps - hyps.mean(1, keepdims=True)) ** 2).sum(axis=(1, 3)) / 3)  # H - 1 = 1

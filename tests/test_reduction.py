@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from drpose.diffusion import aggregate_jpma, average, oracle_best_joint, oracle_best_pose
-from drpose.evaluator import REDUCERS
+from drpose.evaluation.evaluator import REDUCERS
 from drpose.geometry.calibration import load_cameras, packaged_h36m_cameras
 from drpose.geometry.cameras import project_to_2d
 

@@ -3,9 +3,9 @@ is what the Table 5 writer prints."""
 
 from __future__ import annotations
 
-from drpose.evaluator import REDUCERS
+from drpose.evaluation.evaluator import REDUCERS
 from drpose.reduction_names import REDUCTION_NAMES
-from drpose.tables import table5
+from drpose.reporting.sweep_tables import table5
 
 
 def test_names_cover_exactly_the_evaluated_reductions() -> None:
@@ -20,5 +20,5 @@ def test_table5_rows_carry_the_labels_and_the_numbers_of_their_keys() -> None:
     rows = [{"sampler.H": "1", "sampler.K": "1", **{f"{k}/mpjpe": str(10.0 + i) for i, k in enumerate(REDUCTION_NAMES)}}]
     text = table5(rows)
     for i, r in enumerate(REDUCTION_NAMES.values()):
-        line = next(l for l in text.splitlines() if l.startswith(f"| {r.table_label} |"))
+        line = next(row for row in text.splitlines() if row.startswith(f"| {r.table_label} |"))
         assert f"{10.0 + i:.1f}" in line

@@ -10,7 +10,7 @@ from conftest import TINY, compose
 
 
 def test_training_without_validation_split_keeps_last_epoch(tmp_path):
-    from drpose.train import train
+    from drpose.cli.train import train
 
     cfg = compose("train", tmp_path, [*TINY, "predictor=mlp", "refiner=sgct", "data.val_subjects=[]",
                                       "data.val_clip_every=0"])
@@ -47,7 +47,7 @@ def test_unknown_config_name_lists_the_options(tmp_path):
 
 
 def test_training_into_a_used_run_folder_is_refused(tmp_path):
-    from drpose.train import train
+    from drpose.cli.train import train
 
     overrides = [*TINY, "predictor=mlp", "refiner=none"]
     train(compose("train", tmp_path, overrides))

@@ -12,8 +12,8 @@ from conftest import TINY, compose
 
 
 def test_selection_validation_file_and_objective(tmp_path):
-    from drpose.results import validation_csv
-    from drpose.train import objective, train
+    from drpose.cli.train import objective, train
+    from drpose.reporting.cmu_tables import validation_csv
 
     cfg = compose("train", tmp_path, [*TINY, "predictor=mlp", "refiner=sgct", "refiner.num_layers=1", "logger=csv",
                                       "stages.predictor.max_epochs=2", "stages.refiner.max_epochs=2"])
@@ -36,7 +36,7 @@ def test_selection_validation_file_and_objective(tmp_path):
 
 
 def test_no_validation_split_keeps_the_last_epoch_and_returns_nothing(tmp_path):
-    from drpose.train import objective, train
+    from drpose.cli.train import objective, train
 
     cfg = compose("train", tmp_path, [*TINY, "predictor=mlp", "refiner=sgct", "refiner.num_layers=1",
                                       "data.val_subjects=[]", "data.val_clip_every=0", "stages.refiner.max_epochs=2"])
@@ -48,7 +48,7 @@ def test_no_validation_split_keeps_the_last_epoch_and_returns_nothing(tmp_path):
 
 
 def test_eval_returns_a_value_only_for_the_validation_split():
-    from drpose.eval import objective
+    from drpose.cli.eval import objective
 
     assert objective({"split": "test", "j_agg/mpjpe": 50.0}) is None
     assert objective({"split": "val", "j_agg/mpjpe": 50.0, "initial/mpjpe": 60.0}) == 50.0
@@ -79,7 +79,7 @@ def test_3dhp_plain_mpjpe_is_the_frame_mean_and_the_sequence_mean_is_named():
 
     from drpose.data.datamodule import PoseDataModule
     from drpose.data.mpi3dhp import MPIINF3DHPDataModule
-    from drpose.evaluator import PoseEvaluator
+    from drpose.evaluation.evaluator import PoseEvaluator
 
     assert MPIINF3DHPDataModule.plain_average == "frames" and PoseDataModule.plain_average == "groups"
     target = torch.zeros(4, 17, 3, dtype=torch.float64)

@@ -20,8 +20,8 @@ def _numbers(results: dict) -> dict:
 @pytest.mark.slow
 @pytest.mark.parametrize("keypoints", ["gt", "detector"])
 def test_same_seed_same_numbers(tmp_path, cmu_dir, keypoints):
+    from drpose.cli.train import train
     from drpose.io import file_digest
-    from drpose.train import train
 
     runs = [train(compose("train", tmp_path / f"run{i}", [*SHORT, f"data.keypoints={keypoints}",
                                                            f"paths.data_dir={cmu_dir.parent}"])) for i in range(2)]

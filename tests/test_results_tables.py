@@ -1,4 +1,4 @@
-"""drpose.results: the CMU tables built from the files one scripts/reproduce_cmu.sh invocation wrote."""
+"""drpose.reporting.cmu_tables: the CMU tables built from the files one scripts/reproduce_cmu.sh invocation wrote."""
 
 from __future__ import annotations
 
@@ -6,8 +6,8 @@ import json
 
 import pytest
 
-from drpose.results import Files, ablation_rows, main, mean_sd
-from drpose.tables import table5
+from drpose.reporting.cmu_tables import Files, ablation_rows, main, mean_sd
+from drpose.reporting.sweep_tables import table5
 
 
 def _run(initial: float, refined: float | None) -> dict:

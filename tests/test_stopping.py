@@ -12,10 +12,13 @@ from conftest import TINY, compose
 
 
 def _ckpt(path, value: float = 1.0):
-    from drpose.checkpoint import save_checkpoint
+    """A checkpoint file with one weight tensor of ``value``, as a command reads it."""
+    from drpose.checkpoints.files import save_checkpoint
+    from drpose.checkpoints.stored import StoredCheckpoint
 
-    save_checkpoint({"kind": "drpose", "cfg": {}, "state_dict": {"w": torch.full((3,), value)}}, path)
-    return path
+    raw = {"kind": "drpose", "cfg": {}, "state_dict": {"w": torch.full((3,), value)}}
+    save_checkpoint(raw, path)
+    return StoredCheckpoint(path, raw, {}, "drpose")
 
 
 SAMPLER = {"method": "ddim", "H": 10, "K": 5, "eta": 1.0, "flip": True, "seed": 0}
@@ -28,7 +31,7 @@ def _results(split: str, p_curve: list[float], j_curve: list[float]) -> dict:
 
 
 def test_choose_step_is_the_earliest_minimum():
-    from drpose.stopping import choose_step
+    from drpose.evaluation.stopping_step import choose_step
 
     assert choose_step([5.0, 3.0, 2.0, 2.0, 4.0]) == 3
     assert choose_step([1.0]) == 1
@@ -36,15 +39,16 @@ def test_choose_step_is_the_earliest_minimum():
 
 
 def test_fit_on_validation_then_apply_on_test(tmp_path):
-    from drpose.stopping import sidecar, stop_results
+    from drpose.checkpoints.stop_sidecar import sidecar
+    from drpose.evaluation.stopping_step import stop_results
 
     ckpt = _ckpt(tmp_path / "refiner.ckpt")
     val = _results("val", [50.0, 48.0, 47.0, 49.0, 52.0], [45.0, 44.0, 44.5, 46.0, 47.0])
     fitted = stop_results("fit", val, ckpt, SAMPLER)["stop"]
     assert fitted["steps"]["p_agg"] == {"step": 3, "val_mpjpe": 47.0, "last_step_val_mpjpe": 52.0}
     assert fitted["steps"]["j_agg"]["step"] == 2
-    stored = json.loads(sidecar(ckpt).read_text())
-    assert sidecar(ckpt).name == "refiner.stop.json" and stored["entries"][0]["split"] == "val"
+    stored = json.loads(sidecar(ckpt.path).read_text())
+    assert sidecar(ckpt.path).name == "refiner.stop.json" and stored["entries"][0]["split"] == "val"
 
     # The test curves have their minima elsewhere (step 5 and step 1): the validation steps are used.
     test = _results("test", [60.0, 59.0, 58.0, 57.0, 56.0], [40.0, 41.0, 42.0, 43.0, 44.0])
@@ -56,7 +60,7 @@ def test_fit_on_validation_then_apply_on_test(tmp_path):
 
 
 def test_the_choice_is_never_made_on_test(tmp_path):
-    from drpose.stopping import check_stop, stop_results
+    from drpose.evaluation.stopping_step import check_stop, stop_results
 
     ckpt = _ckpt(tmp_path / "refiner.ckpt")
     with pytest.raises(ValueError, match="validation split only"):
@@ -70,7 +74,7 @@ def test_the_choice_is_never_made_on_test(tmp_path):
 
 
 def test_apply_refuses_other_weights_and_other_settings(tmp_path):
-    from drpose.stopping import stop_results
+    from drpose.evaluation.stopping_step import stop_results
 
     ckpt = _ckpt(tmp_path / "refiner.ckpt")
     with pytest.raises(FileNotFoundError, match="sampler.stop=fit"):
@@ -78,15 +82,15 @@ def test_apply_refuses_other_weights_and_other_settings(tmp_path):
     stop_results("fit", _results("val", [3.0, 1.0, 2.0, 4.0, 5.0], [1.0] * 5), ckpt, SAMPLER)
     with pytest.raises(KeyError, match="no entry for"):
         stop_results("val", _results("test", [1.0] * 20, [1.0] * 20), ckpt, {**SAMPLER, "K": 20})
-    _ckpt(ckpt, value=2.0)  # retrained weights: the stored choice no longer applies
+    ckpt = _ckpt(ckpt.path, value=2.0)  # retrained weights: the stored choice no longer applies
     with pytest.raises(ValueError, match="another version"):
         stop_results("val", _results("test", [1.0] * 5, [1.0] * 5), ckpt, SAMPLER)
 
 
 @pytest.mark.slow
 def test_eval_fit_then_val_end_to_end(tmp_path):
-    from drpose.eval import evaluate
-    from drpose.train import train
+    from drpose.cli.eval import evaluate
+    from drpose.cli.train import train
 
     ckpt = train(compose("train", tmp_path / "t", [*TINY, "predictor=mlp", "refiner.num_layers=1"]))["checkpoint"]
     common = [f"ckpt_path={ckpt}", "sampler.H=2", "sampler.K=3", "logger=none", "trainer.enable_progress_bar=false",

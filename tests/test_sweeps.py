@@ -14,7 +14,7 @@ from conftest import REPO, TINY, compose
 
 @pytest.fixture(scope="module")
 def tiny_checkpoint(tmp_path_factory) -> str:
-    from drpose.train import train
+    from drpose.cli.train import train
 
     tmp = tmp_path_factory.mktemp("sweep_ckpt")
     results = train(compose("train", tmp, [*TINY, "predictor=mlp", "refiner=sgct"]))
@@ -58,7 +58,7 @@ def test_failing_job_is_marked_and_others_kept(tmp_path, tiny_checkpoint):
 
 
 def test_tables_from_summary(tmp_path, tiny_checkpoint):
-    from drpose.tables import read_summary, table5
+    from drpose.reporting.sweep_tables import read_summary, table5
 
     proc, _ = _sweep(tmp_path, tiny_checkpoint, "sampler.H=1,2", "sampler.K=1")
     assert proc.returncode == 0, proc.stderr[-3000:]

@@ -178,7 +178,9 @@ def test_summarize_baselines_and_pose_spearman():
 def test_calibration_entry_records_the_sampler_method_and_warns_on_a_mismatch(caplog):
     import logging
 
-    from drpose.calibrate import fit_entry, stored_calibration
+    from drpose.checkpoints.calibration import stored_calibration
+    from drpose.checkpoints.stored import upgrade_calibration
+    from drpose.evaluation.uncertainty import fit_entry
 
     g = torch.Generator().manual_seed(3)
     sigma = torch.rand(40, 16, generator=g, dtype=torch.float64) + 0.5
@@ -186,7 +188,7 @@ def test_calibration_entry_records_the_sampler_method_and_warns_on_a_mismatch(ca
     entry = fit_entry(arrays, {"H": 10, "K": 1, "method": "ddim", "eta": 1.0}, "val", "hypotheses+flip")
     assert entry["method"] == "ddim" and entry["spread"] == "hypotheses+flip" and "sampler" not in entry
     old_entry = {k: v for k, v in entry.items() if k != "spread"}  # stored before the spread was recorded
-    assert stored_calibration({"K1": old_entry}, {"K": 1})[2] == "hypotheses"
+    assert stored_calibration(upgrade_calibration({"K1": old_entry}), {"K": 1})[2] == "hypotheses"
     with caplog.at_level(logging.WARNING, logger="drpose"):
         stored_calibration({"K1": entry}, {"H": 10, "K": 1, "method": "ddim", "eta": 1.0})
         assert not caplog.records

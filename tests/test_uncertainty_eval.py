@@ -16,7 +16,7 @@ KEYS = ("spearman_joint", "spearman_pose", "ece_raw", "ece", "ause")
 
 
 def _eval(tmp_path: Path, ckpt: str, *extra: str) -> dict:
-    from drpose.eval import evaluate
+    from drpose.cli.eval import evaluate
 
     cfg = compose("eval", tmp_path, [f"ckpt_path={ckpt}", "sampler.H=2", "logger=none",
                                      "trainer.enable_progress_bar=false", "eval.figures=0", *extra])
@@ -25,7 +25,7 @@ def _eval(tmp_path: Path, ckpt: str, *extra: str) -> dict:
 
 @pytest.mark.slow
 def test_train_stores_calibration_and_eval_applies_it(tmp_path):
-    from drpose.train import train
+    from drpose.cli.train import train
 
     cfg = compose("train", tmp_path / "t", [*TINY, "refiner.num_layers=2", "predictor.depth=1"])
     res = train(cfg)

@@ -12,9 +12,11 @@ from pathlib import Path
 import pytest
 import torch
 
+from drpose.checkpoints.stored import stored_config
+from drpose.checkpoints.trust import UntrustedCheckpoint, calls_resolver, check_targets, is_drpose_object
+from drpose.lit.loading import load_drpose
+
 from conftest import REPO, TINY, compose
-from drpose.runner import load_drpose, to_dict
-from drpose.trust import UntrustedCheckpoint, calls_resolver, check_targets, is_drpose_object
 
 SMALL = [*TINY, "predictor=mlp", "predictor.hidden=16", "predictor.stages=1", "refiner=sgct", "refiner.dim=8",
          "refiner.num_layers=1", "refiner.num_heads=2"]
@@ -24,7 +26,7 @@ SMALL = [*TINY, "predictor=mlp", "predictor.hidden=16", "predictor.stages=1", "r
 def ckpt(tmp_path_factory) -> dict:
     from drpose.lit.build import drpose_module
 
-    cfg = to_dict(compose("train", tmp_path_factory.mktemp("trust"), SMALL))
+    cfg = stored_config(compose("train", tmp_path_factory.mktemp("trust"), SMALL))
     return {"kind": "drpose", "cfg": cfg, "state_dict": drpose_module(cfg).state_dict(), "epoch": 0}
 
 
@@ -41,7 +43,7 @@ def _crafted(ckpt: dict, section: str, target: str, **args) -> dict:
 def test_drpose_objects_only() -> None:
     assert is_drpose_object("drpose.data.videopose.VideoPoseDataModule")
     for target in ("subprocess.run", "shutil.rmtree", "os.system", "builtins.exec", "drpose.io.os.system",
-                   "drpose.train.instantiate", "drpose.io.atomic_write_bytes", "drpose.nothing.Here", "drpose.", "drpose.data.videopose.np",
+                   "drpose.cli.train.instantiate", "drpose.io.atomic_write_bytes", "drpose.nothing.Here", "drpose.", "drpose.data.videopose.np",
                    "drpose.data.videopose.VideoPoseDataModule.__init__.__globals__", 3, None):
         assert not is_drpose_object(target), target
 

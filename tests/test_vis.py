@@ -9,8 +9,9 @@ import pytest
 import torch
 from matplotlib.colors import to_rgba
 
-from drpose import vis
 from drpose.geometry.skeleton import LEFT, RIGHT
+from drpose.vis import poses as vis
+
 from helpers import plot_pose_grid
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"

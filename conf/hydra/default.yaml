@@ -14,7 +14,7 @@ job:
       exclude_keys: [ckpt_path, experiment, logger, trainer.enable_progress_bar, eval.figures, hydra.sweep.dir, paths.root_dir, paths.shared_dir, paths.cache_dir, paths.log_dir]
 callbacks:
   sweep_summary:
-    _target_: drpose.callbacks.sweep_summary.SweepSummaryCallback
+    _target_: drpose.reporting.sweep_summary.SweepSummaryCallback
 job_logging:
   handlers:
     file:

@@ -1,5 +1,5 @@
-"""User mistakes as one readable line: the error type for them and how it is printed
-(the command lines' wrappers: :mod:`drpose.cli_errors`).
+"""User mistakes as one readable line, and a diverged training run: the error types every command reports
+the same way (the command lines' wrappers: :mod:`drpose.cli.user_errors`).
 
 A mistake in what the user gave (a missing file, an unreadable video, a keypoint file without image size,
 an unknown layout, a missing detector environment, a wrong checkpoint path) prints one line
@@ -12,6 +12,7 @@ from __future__ import annotations
 from omegaconf.errors import MissingMandatoryValue
 
 USER_ERROR_EXIT = 2
+DIVERGED_EXIT = 3  # a training run stopped at its first NaN/inf (drpose.lit.divergence)
 
 
 class UserError(ValueError):
@@ -31,3 +32,7 @@ def one_line(err: BaseException) -> str:
         return f"{key} is required: add {key}=<value> to the command line"
     text = str(err) if not (isinstance(err, FileNotFoundError) and err.filename) else f"{err.strerror}: {err.filename}"
     return " ".join(text.split()) or type(err).__name__
+
+
+class TrainingDiverged(RuntimeError):
+    """A NaN or infinite value appeared in training; the message says where (exit code :data:`DIVERGED_EXIT`)."""

@@ -14,10 +14,10 @@ from hydra.core.global_hydra import GlobalHydra
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
-import drpose.config  # noqa: F401  (registers the resolvers the configs use)
+import drpose.cli.hydra_config  # noqa: F401  (registers the resolvers the configs use)
 from drpose.lit.build import drpose_module
 from drpose.lit.drpose_module import DRPoseModule
-from drpose.runner import load_drpose
+from drpose.lit.loading import load_drpose
 
 # The config groups a DRPoseModule reads.
 MODULE_KEYS = ("predictor", "refiner", "diffusion", "sampler", "optim", "stages")

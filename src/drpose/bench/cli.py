@@ -14,9 +14,9 @@ import torch
 from lightning.fabric.utilities.warnings import PossibleUserWarning
 
 import drpose.bench
-from drpose.cli_errors import OneLineArgumentParser
 from drpose.bench.report import format_report
 from drpose.bench.run import run
+from drpose.cli.user_errors import OneLineArgumentParser
 from drpose.io import atomic_write_json
 from drpose.locations import conf_dir
 

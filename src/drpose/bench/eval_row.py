@@ -2,7 +2,7 @@
 
 ``trainer.test`` on the benchmark's DataModule (test split): per batch the predictor with flip TTA, ``refine``
 with H x K and flip TTA, every reduction (P-Agg, J-Agg, the two oracles) and every metric update
-(:class:`drpose.callbacks.evaluation.PoseEvaluation`), as ``drpose.runner.run_test`` runs them; no figures, no
+(:class:`drpose.evaluation.callback.PoseEvaluation`), as ``drpose.evaluation.test_run.run_test`` runs them; no figures, no
 results files, no start-up. Its poses/s next to the sampling row's tells what the test loop costs beyond the
 sampler.
 """
@@ -15,7 +15,7 @@ from typing import Any
 import lightning as L
 import torch
 
-from drpose.callbacks.evaluation import PoseEvaluation
+from drpose.evaluation.callback import PoseEvaluation
 
 
 def bench_eval(module: Any, dm: L.LightningDataModule, H: int, K: int, device: torch.device) -> dict[str, Any]:

@@ -37,7 +37,7 @@ def bench_export(module: Any, x: torch.Tensor, ids: torch.Tensor, H: int, K: int
         return {"skipped": f"refiner.condition={module.condition}: the exported graphs support flip_mean only"}
     import onnxruntime
 
-    seed, eta = int(module.test_sampler["seed"]), float(module.test_sampler["eta"])
+    seed, eta = int(module.sampler["seed"]), float(module.sampler["eta"])
     with tempfile.TemporaryDirectory(prefix="drpose_export_") as folder:
         t0 = time.perf_counter()
         export_onnx(module.predictor.eval(), module.refiner.eval(), folder)

@@ -29,7 +29,7 @@ def sampling_fn(module: DRPoseModule, x: torch.Tensor, ids: torch.Tensor, H: int
         with torch.inference_mode():
             _, y_bar, y_bar_flipped, _ = module.conditioning(x)  # (B, 17, 3) each
             if naive:
-                s = module.test_sampler
+                s = module.sampler
                 return refine_naive(module.refiner, x, y_bar, module.diffusion, H=H, K=K, eta=s["eta"], flip=True,
                                     seed=s["seed"], sample_ids=ids, y_bar_flipped=y_bar_flipped)
             batch = {"pose_2d": x, "index": ids}

@@ -11,7 +11,13 @@ from typing import Any
 import torch
 
 from drpose.bench.build import (
-    REAL_DATA_LIMIT, build_data, compose_config, data_choice, load_trained, random_module, trainer_settings,
+    REAL_DATA_LIMIT,
+    build_data,
+    compose_config,
+    data_choice,
+    load_trained,
+    random_module,
+    trainer_settings,
 )
 from drpose.bench.contended_row import bench_contended
 from drpose.bench.eval_row import bench_eval
@@ -77,7 +83,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     limit = sizes.data_limit if data == "synthetic" else min(sizes.data_limit or REAL_DATA_LIMIT, REAL_DATA_LIMIT)
     cfg = compose_config(args, data, {**data_overrides, "batch_size": sizes.train_batch, "limit": limit})
     module = (trained if trained is not None else random_module(args, cfg)).to(device)
-    args.chunk_rows = args.chunk_rows or int(module.test_sampler["chunk_rows"])
+    args.chunk_rows = args.chunk_rows or int(module.sampler["chunk_rows"])
     dm = build_data(cfg)
     test = {k: dm.dataset("test").tensors[k].to(device) for k in ("pose_2d", "pose_3d", "index")}
     take = lambda n: test["pose_2d"][torch.arange(n, device=device) % len(test["pose_2d"])]  # noqa: E731

@@ -34,7 +34,7 @@ class PoseDataModule(L.LightningDataModule):
     (evenly spaced, so a limited test set still covers every clip).
     """
 
-    # What the plain metric names of an evaluation average (drpose.evaluator.PLAIN_AVERAGES): per-category
+    # What the plain metric names of an evaluation average (drpose.evaluation.evaluator.PLAIN_AVERAGES): per-category
     # means, averaged ("groups", action-wise), unless a dataset's literature averages over frames.
     plain_average = "groups"
 

@@ -12,10 +12,10 @@ import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
 from drpose.data.synthetic_body import (
-    MIRROR_BONE,
     ANGLE_NAMES,
     ANKLE_HEIGHT_M,
     BONE_LENGTHS_M,
+    MIRROR_BONE,
     clip_to_limits,
     forward_kinematics,
 )

@@ -11,15 +11,16 @@ import hydra
 import torch
 from omegaconf import DictConfig
 
-import drpose.config  # noqa: F401  (registers resolvers)
+import drpose.cli.hydra_config  # noqa: F401  (registers resolvers)
+from drpose.checkpoints.stored import read_checkpoint
+from drpose.cli.user_errors import reports_override_errors, reports_user_errors
 from drpose.errors import UserError
-from drpose.eval import resolve_checkpoint
 from drpose.export.graphs import export_onnx
 from drpose.export.onnx_runner import META_FILE, OnnxSampler
 from drpose.io import atomic_write_json
 from drpose.lit.drpose_module import DRPoseModule
+from drpose.lit.loading import load_drpose
 from drpose.locations import conf_dir
-from drpose.runner import load_drpose
 
 log = logging.getLogger("drpose")
 FORMATS: dict[str, Callable[..., dict[str, str]]] = {"onnx": export_onnx}
@@ -29,14 +30,14 @@ def check_exported(module: DRPoseModule, folder: Path, poses: int, H: int = 2, K
     """Eager ``DRPoseModule.hypotheses`` against the exported runner on ``poses`` random 2D poses."""
     x = 0.3 * torch.randn(poses, 17, 2, generator=torch.Generator().manual_seed(0))
     ids = torch.arange(poses)
-    seed = int(module.test_sampler["seed"])
+    seed = int(module.sampler["seed"])
     with torch.inference_mode():
         initial = module.initial(x)
         eager, _ = module.hypotheses({"pose_2d": x, "index": ids}, initial, H=H, K=K, flip=True, seed=seed,
                                      precision="fp32")
     runner = OnnxSampler(folder)
     init_rt = runner.initial(x.numpy())
-    hyps = runner.hypotheses(x.numpy(), init_rt, ids.numpy(), H=H, K=K, eta=float(module.test_sampler["eta"]), seed=seed)
+    hyps = runner.hypotheses(x.numpy(), init_rt, ids.numpy(), H=H, K=K, eta=float(module.sampler["eta"]), seed=seed)
     return {"poses": poses, "H": H, "K": K, "initial_max_abs_mm": float((torch.from_numpy(init_rt) - initial).abs().max()) * 1e3,
             "hypotheses_max_abs_mm": float((torch.from_numpy(hyps) - eager).abs().max()) * 1e3}
 
@@ -44,11 +45,12 @@ def check_exported(module: DRPoseModule, folder: Path, poses: int, H: int = 2, K
 def export(cfg: DictConfig) -> dict[str, Any]:
     """Export ``cfg.ckpt_path`` in ``cfg.format`` into ``cfg.out_dir``; returns the sampler.json content."""
     if cfg.format not in FORMATS:
-        raise ValueError(f"format={cfg.format}: unknown export format; available: {sorted(FORMATS)}")
-    path = resolve_checkpoint(cfg.ckpt_path)
-    module, stored = load_drpose(path)
+        raise UserError(f"format={cfg.format}: unknown export format; available: {sorted(FORMATS)}")
+    ckpt = read_checkpoint(cfg.ckpt_path)
+    path = ckpt.path
+    module, stored = load_drpose(ckpt)
     if module.refiner is None:
-        raise ValueError(f"ckpt_path={path}: a predictor-only checkpoint; the exported sampler needs a refiner")
+        raise UserError(f"ckpt_path={path}: a predictor-only checkpoint; the exported sampler needs a refiner")
     if module.condition != "flip_mean":
         raise UserError(f"ckpt_path={path}: refiner.condition={module.condition}; the exported graphs condition on "
                         "the flip-averaged pose (refiner.condition=flip_mean) only")
@@ -67,7 +69,9 @@ def export(cfg: DictConfig) -> dict[str, Any]:
     return meta
 
 
+@reports_override_errors("export")  # an override Hydra cannot apply: one error line
 @hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="export")
+@reports_user_errors
 def main(cfg: DictConfig) -> None:
     export(cfg)
 

@@ -13,9 +13,9 @@ from typing import Any
 import numpy as np
 
 from drpose.geometry.skeleton import JOINT_NAMES, NUM_JOINTS
-from drpose.inference.keypoints import Intrinsics, Keypoints2D
 from drpose.inference.blazepose import BLAZEPOSE33_NAMES, blazepose33_to_h36m17
-from drpose.inference.layouts import LAYOUT_ALIASES, LAYOUT_JOINTS, COCO17_NAMES, LAYOUTS, coco17_to_h36m17
+from drpose.inference.keypoints import Intrinsics, Keypoints2D
+from drpose.inference.layouts import COCO17_NAMES, LAYOUT_ALIASES, LAYOUT_JOINTS, LAYOUTS, coco17_to_h36m17
 
 _COCO_FLAT = NUM_JOINTS * 3  # a COCO "keypoints" list: [x1, y1, v1, ..., x17, y17, v17]
 _NPZ_KEYS = ("keypoints", "width", "height", "layout", "frame_ids", "focal_length", "center")

@@ -1,7 +1,7 @@
 """Overlay files of a prediction on images or a video: a PNG per image, an MP4 for a video.
 
 The frames are decoded again by the detector environment (:func:`drpose.inference.detector.read_frames`,
-the same OpenCV decoding the detector saw) and drawn by :class:`drpose.vis_overlay.Overlay`.
+the same OpenCV decoding the detector saw) and drawn by :class:`drpose.vis.overlay.Overlay`.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from drpose.inference.detector import VideoWriter, read_frames
-from drpose.vis_overlay import Overlay
+from drpose.vis.overlay import Overlay
 
 
 def frame_note(out: dict[str, np.ndarray], i: int) -> str:

@@ -3,7 +3,6 @@ config itself is handed over to be stored, so that every checkpoint describes it
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Callable
 from typing import Any
 
@@ -11,7 +10,7 @@ import torch
 from hydra.utils import instantiate
 
 from drpose.diffusion.schedule import create_diffusion
-from drpose.lit.common import CONDITION_OF_OLD_CHECKPOINTS, LOSSES, PublishedAdam
+from drpose.lit.common import CONDITIONS, LOSSES
 from drpose.lit.drpose_module import DRPoseModule
 from drpose.lit.predictor_module import PredictorModule
 from drpose.models.registry import build_predictor, build_refiner
@@ -34,10 +33,8 @@ def refiner_from_cfg(rcfg: dict[str, Any]) -> torch.nn.Module | None:
 
 
 def optimizer_from_cfg(ocfg: dict[str, Any]) -> Callable[..., torch.optim.Optimizer]:
-    """The optimiser factory ``params -> optimiser`` of an ``optim`` config (``_target_`` with ``_partial_:
-    true``); a config stored without ``_target_`` (checkpoints before it existed) names :class:`PublishedAdam`."""
-    if "_target_" not in ocfg:
-        return functools.partial(PublishedAdam, **ocfg)
+    """The optimiser factory ``params -> optimiser`` of an ``optim`` config (``_target_`` with ``_partial_: true``;
+    stored configs without one are upgraded in :mod:`drpose.checkpoints.stored`)."""
     return instantiate(ocfg)
 
 
@@ -49,7 +46,7 @@ def predictor_module(cfg: dict[str, Any]) -> PredictorModule:
 
 def drpose_module(cfg: dict[str, Any], calibration: dict[str, Any] | None = None) -> DRPoseModule:
     """Stage 2 and evaluation from a resolved config (a train config, or a checkpoint's stored one through
-    :func:`drpose.runner.module_cfg`): ``predictor``, ``refiner`` (and its ``condition``), ``diffusion``,
+    :class:`drpose.checkpoints.stored.StoredCheckpoint`): ``predictor``, ``refiner`` (and its ``condition``), ``diffusion``,
     ``stages.refiner`` (loss, validation H and K), ``optim``, ``sampler``; ``calibration`` is a checkpoint's."""
     stage = cfg["stages"]["refiner"]
     optim = cfg.get("optim")
@@ -60,7 +57,7 @@ def drpose_module(cfg: dict[str, Any], calibration: dict[str, Any] | None = None
         loss=LOSSES[stage["loss"]],
         optimizer=None if optim is None else optimizer_from_cfg(optim),
         sampler=cfg["sampler"],
-        condition=cfg["refiner"].get("condition", CONDITION_OF_OLD_CHECKPOINTS),
+        condition=cfg["refiner"].get("condition", CONDITIONS[0]),  # refiner=none conditions nothing
         val_sampler={"H": stage.get("val_H", 1), "K": stage.get("val_K", 1)},
         calibration=calibration,
         config=cfg,

@@ -30,7 +30,7 @@ class PublishedAdam(torch.optim.Adam):
 
     The ``optim`` config names it with ``_partial_: true`` (``hydra.utils.instantiate`` gives the factory
     ``params -> optimiser`` the LightningModules take): a checkpoint's stored config may only name drpose
-    classes (:mod:`drpose.trust`), so the class lives here rather than as ``torch.optim.Adam``.
+    classes (:mod:`drpose.checkpoints.trust`), so the class lives here rather than as ``torch.optim.Adam``.
     """
 
     def __init__(self, params, lr: float, amsgrad: bool = True, decay: float = 0.95, decay_every_5: float = 0.5) -> None:
@@ -54,8 +54,6 @@ def lightning_optimizers(optimizer: Callable[..., PublishedAdam], params) -> dic
 #            mirrored pass flip(m) (and training conditions on m);
 # paper:     the normal pass gets f(x), the mirrored pass f(flip x), training f(x) (the public code).
 CONDITIONS = ("flip_mean", "paper")
-# Checkpoints written before ``refiner.condition`` existed were all trained with flip_mean.
-CONDITION_OF_OLD_CHECKPOINTS = "flip_mean"
 
 
 def check_condition(condition: str) -> str:

@@ -1,6 +1,6 @@
 """Stage 2 and the test-time predictions: a frozen initial predictor and the trainable diffusion refiner
 (docs/method.md#training, docs/method.md#diffusion). The test pass is scored by
-:class:`drpose.callbacks.evaluation.PoseEvaluation`."""
+:class:`drpose.evaluation.callback.PoseEvaluation`."""
 
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ from drpose.diffusion.refine import refine
 from drpose.diffusion.schedule import GaussianDiffusion
 from drpose.geometry.skeleton import flip_pose
 from drpose.lit.common import (
-    CONDITION_OF_OLD_CHECKPOINTS,
+    CONDITIONS,
     check_condition,
     conditioning,
     flip_mean,
@@ -30,7 +30,7 @@ from drpose.models.layers import zero_root
 
 # Validation of stage 2 (model selection): one hypothesis, one step, as the paper's tables.
 VAL_SAMPLER = {"H": 1, "K": 1}
-# The keys of a sampler setting that are keyword arguments of refine (``stop`` is drpose.stopping's).
+# The keys of a sampler setting that are keyword arguments of refine (``stop`` is drpose.evaluation.stopping_step's).
 SAMPLER_KEYS = ("method", "H", "K", "eta", "flip", "seed", "chunk_rows", "precision", "compile")
 
 
@@ -68,9 +68,9 @@ class DRPoseModule(L.LightningModule):
     - ``sampler``: keyword arguments of :func:`drpose.diffusion.refine.refine` for the test pass (``sampler``
       group; ``return_steps`` adds every step); ``val_sampler`` overrides them in validation (H, K);
     - ``condition``: the conditioning pose y_bar, see :data:`drpose.lit.common.CONDITIONS`;
-    - ``calibration``: a checkpoint's per-K scales of the spread (:mod:`drpose.calibrate`), or None;
+    - ``calibration``: a checkpoint's per-K scales of the spread (:mod:`drpose.evaluation.uncertainty`), or None;
     - ``config``: the resolved config the parts were built from. It is never read here: it is stored as the
-      hyper-parameters, so that every checkpoint describes itself (:func:`drpose.runner.load_drpose`).
+      hyper-parameters, so that every checkpoint describes itself (:func:`drpose.evaluation.test_run.load_drpose`).
     """
 
     def __init__(
@@ -81,7 +81,7 @@ class DRPoseModule(L.LightningModule):
         loss: Callable[[torch.Tensor, torch.Tensor], torch.Tensor],
         optimizer: Callable[..., torch.optim.Optimizer] | None,
         sampler: dict[str, Any],
-        condition: str = CONDITION_OF_OLD_CHECKPOINTS,
+        condition: str = CONDITIONS[0],
         val_sampler: dict[str, Any] | None = None,
         calibration: dict[str, Any] | None = None,
         config: dict[str, Any] | None = None,
@@ -105,11 +105,6 @@ class DRPoseModule(L.LightningModule):
     def cfg(self) -> dict[str, Any] | None:
         """The stored config (read by bench/ and export/ for names and the schedule); never read here."""
         return self.hparams["cfg"]
-
-    @property
-    def test_sampler(self) -> dict[str, Any]:
-        """The sampler settings (the name bench/ and export/ read)."""
-        return self.sampler
 
     def with_sampler(self, sampler: dict[str, Any]) -> "DRPoseModule":
         """A module with other sampler settings that shares this one's networks, schedule and calibration
@@ -194,7 +189,7 @@ class DRPoseModule(L.LightningModule):
     def configure_optimizers(self) -> dict[str, Any]:
         return lightning_optimizers(self.optimizer, self.refiner.parameters())
 
-    # ---- evaluation: the predictions; drpose.callbacks.evaluation.PoseEvaluation scores them --------
+    # ---- evaluation: the predictions; drpose.evaluation.callback.PoseEvaluation scores them --------
     def predict_batch(self, batch: dict[str, torch.Tensor]):
         """(initial (B, 17, 3), hypotheses (B, H, 17, 3) or None, steps (B, K, H, 17, 3) or None, flip_gap
         (B, 17, 3)) of a test batch, under the module's sampler settings (steps with ``return_steps``)."""

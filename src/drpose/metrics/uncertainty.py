@@ -74,7 +74,6 @@ SPREAD_DEFINITIONS = {
                        "flip passes' variance ||f(x) - flip f(flip x)||^2 / 6)",
 }
 DEFAULT_SPREAD = "hypotheses+flip"  # chosen on the CMU validation person (docs/results.md#uncertainty)
-SPREAD_OF_OLD_ENTRIES = "hypotheses"  # calibrations stored before the spread was recorded
 
 
 def spread_sigma(sigma_hypotheses: torch.Tensor, sigma_flip: torch.Tensor, spread: str) -> torch.Tensor:

@@ -16,7 +16,12 @@ from drpose.geometry.skeleton import NUM_JOINTS
 from drpose.models.dropout import Dropout
 from drpose.models.graph import bone_adjacency, chebyshev_basis, graph_conv, mix_joints, sym_normalize
 from drpose.models.layers import (
-    JointSelfAttention, check_chunk, gated_residual, modulate, run_in_chunks, sinusoidal_embedding,
+    JointSelfAttention,
+    check_chunk,
+    gated_residual,
+    modulate,
+    run_in_chunks,
+    sinusoidal_embedding,
 )
 from drpose.models.registry import register_refiner
 

@@ -11,13 +11,11 @@ the exit code is 0 only when nothing is missing or wrong (NOTE lines do not coun
 from __future__ import annotations
 
 import argparse
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from drpose.errors import USER_ERROR_EXIT
 from drpose.geometry.calibration import load_cameras
 from drpose.geometry.skeleton import LEFT, NUM_JOINTS, RIGHT
 from drpose.prepare.h36m import SUBJECTS as H36M_SUBJECTS
@@ -301,11 +299,7 @@ def check_folder(folder: str | Path, dataset: str | None = None, max_frame_diff:
 
 def run(args: argparse.Namespace) -> int:
     """Entry point of ``drpose-prepare check``."""
-    try:
-        reports = check_folder(args.folder, args.dataset, args.max_frame_diff)
-    except FileNotFoundError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return USER_ERROR_EXIT
+    reports = check_folder(args.folder, args.dataset, args.max_frame_diff)  # a missing folder: one error line
     for name, report in reports.items():
         print(f"{args.folder} ({name}):")
         print(report.render())

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import importlib
 
-from drpose.cli_errors import OneLineArgumentParser, reports_user_errors
+from drpose.cli.user_errors import OneLineArgumentParser, reports_user_errors
 
 # Each module exposes ``add_parser(subparsers)`` that registers its sub-command with ``func=``.
 COMMANDS = ("drpose.prepare.h36m", "drpose.prepare.mpi3dhp", "drpose.prepare.check", "drpose.prepare.mocap_import")

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from drpose.errors import USER_ERROR_EXIT, UserError
+from drpose.errors import UserError
 from drpose.geometry.calibration import load_cameras, packaged_h36m_cameras
 from drpose.geometry.cameras import Camera
 from drpose.geometry.projection import metadata_2d, project_to_pixels
@@ -289,9 +289,8 @@ def run(args: argparse.Namespace) -> int:
                 compressed=True,
             )
             print(f"wrote {path_2d} (cameras: {args.cameras})")
-    except (FileNotFoundError, KeyError, ValueError) as err:
-        print(f"error: {err.args[0] if isinstance(err, KeyError) else err}", file=sys.stderr)
-        return USER_ERROR_EXIT
+    except (KeyError, ValueError) as err:  # what the source files hold: one error line (drpose.cli.user_errors)
+        raise UserError(err.args[0] if isinstance(err, KeyError) else str(err)) from err
     return 0
 
 

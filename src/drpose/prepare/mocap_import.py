@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
@@ -22,7 +21,7 @@ from typing import Protocol
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from drpose.errors import USER_ERROR_EXIT
+from drpose.errors import UserError
 from drpose.geometry.axes import AXES_NOTE, LENGTH_UNITS_MM, y_up_to_z_up
 from drpose.geometry.skeleton import JOINT_NAMES, PARENTS
 from drpose.io import atomic_write_npz, file_digest
@@ -266,9 +265,8 @@ def run(args: argparse.Namespace) -> int:
         positions, clip_info = {subject: clips}, {subject: info}
         if args.append and output.is_file():
             positions, clip_info = _merge_into(output, subject, clips, info, fps)
-    except (FileNotFoundError, ValueError) as err:  # parse errors (BvhError, AsfAmcError) are ValueErrors
-        print(f"error: {' '.join(str(err).split())}", file=sys.stderr)
-        return USER_ERROR_EXIT
+    except ValueError as err:  # parse errors (BvhError, AsfAmcError): one error line (drpose.cli.user_errors)
+        raise UserError(str(err)) from err
     metadata = {
         "joints": list(JOINT_NAMES), "parents": list(PARENTS), "units": "mm", "up_axis": "z",
         "axes": AXES_NOTE, "fps": fps, "resampling": RESAMPLING_NOTE if fps else "none (source rate kept)",

@@ -17,12 +17,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
 
-from drpose.errors import USER_ERROR_EXIT
+from drpose.errors import UserError
 from drpose.io import atomic_write_npz
 from drpose.protocols import MPI3DHP_JOINTS, MPI3DHP_SEQUENCES
 
@@ -105,9 +104,8 @@ def run(args: argparse.Namespace) -> int:
     """Entry point of ``drpose-prepare 3dhp``."""
     try:
         data = convert_test_set(args.source, tuple(args.sequences), args.annotation_3d)
-    except (FileNotFoundError, KeyError, ValueError) as err:
-        print(f"error: {err.args[0] if isinstance(err, KeyError) else err}", file=sys.stderr)
-        return USER_ERROR_EXIT
+    except (KeyError, ValueError) as err:  # what the annotation files hold: one error line (drpose.cli.user_errors)
+        raise UserError(err.args[0] if isinstance(err, KeyError) else str(err)) from err
     metadata = {
         "data_3d_source": args.annotation_3d,
         "units": {"data_3d": "mm", "data_2d": "px"},

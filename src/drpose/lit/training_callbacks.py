@@ -8,7 +8,7 @@ from pathlib import Path
 import lightning as L
 import torch
 
-from drpose.callbacks.divergence import weights_finite
+from drpose.lit.divergence import weights_finite
 from drpose.seeds import epoch_seed
 
 log = logging.getLogger("drpose")

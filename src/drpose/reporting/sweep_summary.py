@@ -4,7 +4,6 @@ A failed job is marked ``failed`` (with the error) and the other jobs' rows are 
 
 from __future__ import annotations
 
-import csv
 import json
 import logging
 from datetime import datetime

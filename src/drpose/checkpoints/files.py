@@ -1,4 +1,5 @@
-"""Safe, atomic checkpoints: written to a temp file then renamed, read with ``weights_only=True``."""
+"""Checkpoint files: found from what the user typed, written atomically (temp file, then rename), read with
+``weights_only=True`` (nothing in a file runs code); Lightning's checkpoint IO does the same."""
 
 from __future__ import annotations
 
@@ -8,14 +9,34 @@ from typing import Any
 import torch
 from lightning.pytorch.plugins.io import TorchCheckpointIO
 
-from drpose.callbacks.divergence import TrainingDiverged
-from drpose.errors import UserError
+from drpose.errors import TrainingDiverged, UserError
 from drpose.io import atomic_write
+
+
+def resolve_checkpoint(path: str | Path) -> Path:
+    """A checkpoint file, or a training run folder (its refiner.ckpt, else its predictor.ckpt)."""
+    p = Path(path)
+    if p.is_dir():
+        for cand in (p / "checkpoints/refiner/refiner.ckpt", p / "checkpoints/predictor/predictor.ckpt"):
+            if cand.is_file():
+                return cand
+        raise FileNotFoundError(f"ckpt_path={path}: no checkpoints/refiner/refiner.ckpt or checkpoints/predictor/predictor.ckpt in it")
+    if not p.is_file():
+        raise FileNotFoundError(f"ckpt_path={path}: no such checkpoint file")
+    return p
 
 
 def save_checkpoint(obj: dict[str, Any], path: str | Path) -> None:
     """torch.save, atomically."""
     atomic_write(path, lambda f: torch.save(obj, f))
+
+
+def export_checkpoint(path: Path, kind: str, cfg: dict[str, Any], info: dict[str, Any]) -> dict[str, Any]:
+    """A compact, self-contained checkpoint of one trained stage (``kind``: predictor | drpose): its weights,
+    the run's resolved config and the record of the kept epoch (``info``); returns the dict written."""
+    out = {"kind": kind, "cfg": cfg, **info}
+    save_checkpoint(out, path)
+    return out
 
 
 def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") -> dict[str, Any]:

@@ -30,14 +30,15 @@ from typing import Any
 import hydra
 import numpy as np
 import torch
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
-import drpose.config  # noqa: F401  (registers resolvers)
-from drpose.calibrate import joint_uncertainty
+import drpose.cli.hydra_config  # noqa: F401  (registers resolvers)
+from drpose.checkpoints.calibration import joint_uncertainty
+from drpose.checkpoints.files import resolve_checkpoint
+from drpose.checkpoints.stored import read_checkpoint
+from drpose.cli.user_errors import reports_override_errors, reports_user_errors
 from drpose.diffusion.reduction import aggregate_jpma, average
-from drpose.cli_errors import reports_override_errors, reports_user_errors
 from drpose.errors import UserError
-from drpose.eval import resolve_checkpoint
 from drpose.geometry.skeleton import JOINT_NAMES
 from drpose.inference import Intrinsics, fill_missing, load_keypoints
 from drpose.inference.blazepose import blazepose33_to_h36m17
@@ -46,9 +47,9 @@ from drpose.inference.framing import FRAMINGS, Framing, person_framing, whole_im
 from drpose.inference.missing import fill_absent_frames
 from drpose.inference.root import estimate_root
 from drpose.io import atomic_write_npz
+from drpose.lit.loading import load_drpose
 from drpose.locations import conf_dir
-from drpose.runner import load_drpose
-from drpose.threads import configure_threads
+from drpose.settings import SamplerSettings
 
 log = logging.getLogger("drpose")
 # Human3.6M's cameras have f ~ 1.15 x image width; the lifter was trained on that field of view.
@@ -119,12 +120,11 @@ def frame_people(xy: np.ndarray, inp: Inputs2D, cfg: DictConfig) -> Framing:
     return person_framing(xy, inp.sizes, window=window)
 
 
-def lift(module: Any, x: torch.Tensor, camera: torch.Tensor, weights: torch.Tensor, cfg: DictConfig,
-         seconds: dict[str, float]) -> dict[str, torch.Tensor]:
+def lift(module: Any, x: torch.Tensor, camera: torch.Tensor, weights: torch.Tensor, sampler: SamplerSettings,
+         cfg: DictConfig, seconds: dict[str, float]) -> dict[str, torch.Tensor]:
     """Predictor, root and refiner over ``cfg.batch_size`` frames at a time (a progress bar over frames)."""
     from tqdm import tqdm
 
-    sampler = OmegaConf.to_container(cfg.sampler, resolve=True)
     parts: dict[str, list[torch.Tensor]] = {"initial": [], "root": [], "hyps": [], "refined": [], "flip_gap": []}
     bar = tqdm(total=len(x), desc="lifting", unit="frame", disable=not cfg.progress)
     for s in range(0, len(x), cfg.batch_size):
@@ -139,7 +139,7 @@ def lift(module: Any, x: torch.Tensor, camera: torch.Tensor, weights: torch.Tens
         else:  # global frame indices: the sampler's noise does not depend on the batching
             batch = {"pose_2d": x[sl], "index": torch.arange(s, s + len(initial), device=x.device), "root": root,
                      "camera": camera[sl]}
-            hyps, _ = module.hypotheses(batch, y_bar, y_bar_flipped, **sampler)
+            hyps, _ = module.hypotheses(batch, y_bar, y_bar_flipped, **sampler.refine_kwargs())
         refined = aggregate_jpma(hyps, x[sl], root, camera[sl]) if cfg.reduction == "aggregate" else average(hyps)
         seconds["refiner"] += time.perf_counter() - start
         for k, v in zip(parts, (initial, root, hyps, refined, flip_gap)):
@@ -151,9 +151,10 @@ def lift(module: Any, x: torch.Tensor, camera: torch.Tensor, weights: torch.Tens
 
 def predict(cfg: DictConfig) -> tuple[dict[str, np.ndarray], dict[str, float]]:
     """The output arrays (module docstring) and the seconds spent per stage."""
-    ckpt = resolve_checkpoint(cfg.ckpt_path)  # a wrong path fails before the detector runs
+    sampler = SamplerSettings.from_config(cfg.sampler)
+    path = resolve_checkpoint(cfg.ckpt_path)  # a wrong path fails before the detector runs
     inp = read_inputs(cfg)
-    module, _ = load_drpose(ckpt)
+    module, _ = load_drpose(read_checkpoint(path))
     module = module.to(cfg.device)
     if inp.detections is not None:  # BlazePose places hidden joints too: only frames without a person are filled
         filled = fill_absent_frames(inp.xy, inp.conf, inp.detections.detected, threshold=cfg.conf_threshold,
@@ -173,7 +174,7 @@ def predict(cfg: DictConfig) -> tuple[dict[str, np.ndarray], dict[str, float]]:
     weights = torch.as_tensor(w, dtype=torch.float32, device=dev)
     seconds = {"detector": inp.detections.detect_seconds if inp.detections else math.nan, "lifter": 0.0, "refiner": 0.0}
     with torch.no_grad():
-        res = lift(module, x, camera, weights, cfg, seconds)
+        res = lift(module, x, camera, weights, sampler, cfg, seconds)
     hyps = res["hyps"]
     spread = (hyps - hyps.mean(1, keepdim=True)).norm(dim=-1).mean(1)  # (N, 17)
     mm = lambda t: (t.detach().cpu().double() * 1000.0).numpy().astype(np.float32)  # noqa: E731
@@ -188,8 +189,7 @@ def predict(cfg: DictConfig) -> tuple[dict[str, np.ndarray], dict[str, float]]:
         "crop_origin": framing.origin.astype(np.float32), "crop_size": framing.size.astype(np.float32),
     }
     if hyps.shape[1] >= 2:  # the checkpoint's calibration for this K applied to the spread (docs/uncertainty.md)
-        sigma, radius90 = joint_uncertainty(hyps, res["flip_gap"], module.calibration,
-                                            OmegaConf.to_container(cfg.sampler, resolve=True))
+        sigma, radius90 = joint_uncertainty(hyps, res["flip_gap"], module.calibration, sampler.refine_kwargs())
         out["uncertainty"], out["uncertainty_radius90"] = mm(sigma), mm(radius90)
     if inp.detections is not None:
         det = inp.detections
@@ -215,7 +215,7 @@ def write_outputs(out: dict[str, np.ndarray], cfg: DictConfig, run_dir: Path) ->
     path = Path(cfg.output)
     path = path if path.is_absolute() else run_dir / path
     atomic_write_npz(path, out)  # plain arrays: loads without pickle
-    from drpose import vis
+    from drpose.vis import poses as vis
 
     valid = np.flatnonzero(out["valid"])
     if cfg.figure and len(valid):
@@ -224,7 +224,7 @@ def write_outputs(out: dict[str, np.ndarray], cfg: DictConfig, run_dir: Path) ->
                           hypotheses=out["hypotheses"][i] / 1000, title=f"frame {out['frame_ids'][i]}",
                           path=path.with_suffix(".png"))
         if "uncertainty" in out:
-            from drpose.vis_uncertainty import plot_pose_uncertainty
+            from drpose.vis.uncertainty import plot_pose_uncertainty
 
             plot_pose_uncertainty(out["pose_3d"][i], out["uncertainty"][i], path.with_name(f"{path.stem}_uncertainty.png"),
                                   title=f"frame {out['frame_ids'][i]}: calibrated uncertainty")
@@ -239,11 +239,10 @@ def write_outputs(out: dict[str, np.ndarray], cfg: DictConfig, run_dir: Path) ->
     return path
 
 
-@reports_override_errors("predict")
+@reports_override_errors("predict")  # an override Hydra cannot apply: one error line
 @hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="predict")
 @reports_user_errors
 def main(cfg: DictConfig) -> Any:
-    configure_threads(cfg.get("threads", "auto"))  # before any torch work (drpose.threads)
     out, seconds = predict(cfg)
     path = write_outputs(out, cfg, Path(cfg.paths.output_dir))
     log.info("wrote %s (%d frames, %d hypotheses)", path, len(out["pose_3d"]), out["hypotheses"].shape[1])

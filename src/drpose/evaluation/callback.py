@@ -1,5 +1,5 @@
 """Test-time evaluation as a Lightning callback: every metric of the evaluation protocol over the evaluated
-split (:class:`drpose.evaluator.PoseEvaluator`) and the pose figures of a few fixed rows.
+split (:class:`drpose.evaluation.evaluator.PoseEvaluator`) and the pose figures of a few fixed rows.
 
 The LightningModule's ``test_step`` only predicts (initial pose, hypotheses, steps); this callback scores
 what it returns, so the module holds no evaluation state and nothing is set on it from outside.
@@ -13,7 +13,7 @@ from typing import Any
 import lightning as L
 import torch
 
-from drpose.evaluator import PoseEvaluator
+from drpose.evaluation.evaluator import PoseEvaluator
 from drpose.metrics.pose_error import distributed_padding_mask
 
 
@@ -86,7 +86,7 @@ class PoseEvaluation(L.Callback):
 
 def save_figures(samples: list[dict[str, Any]], folder: Path, loggers: list[Any]) -> None:
     """Figure-5-style plots of the fixed figure samples (and to W&B when enabled)."""
-    from drpose import vis
+    from drpose.vis import poses as vis
 
     folder.mkdir(parents=True, exist_ok=True)
     for s in samples:

@@ -4,7 +4,6 @@ the test split is evaluated exactly as ``eval.py`` does (docs/method.md#training
 from __future__ import annotations
 
 import logging
-import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -16,19 +15,21 @@ from lightning.pytorch.callbacks import LearningRateMonitor, ModelCheckpoint
 from lightning.pytorch.utilities.exceptions import SIGTERMException
 from omegaconf import DictConfig
 
-import drpose.config  # noqa: F401  (registers resolvers)
-from drpose.callbacks.divergence import DIVERGED_EXIT, DivergenceGuard, TrainingDiverged
-from drpose.callbacks.training import EpochSeed, SaveOnInterrupt
-from drpose.calibrate import calibrate_after_training
-from drpose.checkpoint import load_checkpoint, save_checkpoint
-from drpose.cli_errors import reports_override_errors, reports_user_errors
+import drpose.cli.hydra_config  # noqa: F401  (registers resolvers)
+from drpose.checkpoints.files import export_checkpoint, load_checkpoint
+from drpose.checkpoints.selection import read_selection, stage_selection
+from drpose.checkpoints.stored import read_checkpoint, read_stored, stored_config
+from drpose.cli.user_errors import reports_override_errors, reports_user_errors
+from drpose.errors import TrainingDiverged, UserError
+from drpose.evaluation.test_run import run_test
+from drpose.evaluation.uncertainty import calibrate_after_training
 from drpose.lit.build import NO_REFINER, drpose_module, predictor_module
-from drpose.loading import load_drpose
+from drpose.lit.divergence import DivergenceGuard
+from drpose.lit.loading import load_drpose
+from drpose.lit.trainer import build_loggers, build_trainer
+from drpose.lit.training_callbacks import EpochSeed, SaveOnInterrupt
 from drpose.locations import conf_dir
-from drpose.runner import run_test, to_dict
-from drpose.selection import read_selection, stage_selection
-from drpose.threads import configure_threads
-from drpose.trainers import build_loggers, build_trainer
+from drpose.settings import EvalSettings
 
 log = logging.getLogger("drpose")
 
@@ -58,7 +59,7 @@ def resolve_run_dir(cfg: DictConfig) -> tuple[Path, bool]:
     return run, True
 
 
-def fit_stage(name: str, module: L.LightningModule, dm: L.LightningDataModule, cfg: DictConfig,
+def fit_stage(name: str, module: L.LightningModule, dm: L.LightningDataModule, cfg: DictConfig, select: str,
               run_dir: Path, max_epochs: int, resuming: bool) -> dict[str, Any]:
     """Train one stage (resuming from its last.ckpt when resuming); return the selected state and its info."""
     stage_dir = run_dir / "checkpoints" / name
@@ -86,12 +87,11 @@ def fit_stage(name: str, module: L.LightningModule, dm: L.LightningDataModule, c
     except SIGTERMException:
         log.error("SIGTERM: stopped the %s stage cleanly; %s saved, resume with ckpt_path=%s", name, last, run_dir)
         raise SystemExit(143) from None
-    except TrainingDiverged as err:
+    except TrainingDiverged as err:  # one error line and exit code 3 (drpose.cli.user_errors)
         kept = f"{last} holds the last finite state" if last.is_file() else "no checkpoint was written"
         where = "" if str(err).startswith(f"{name} stage") else f"{name} stage: "
-        print(f"error: {where}{err}; {kept}", file=sys.stderr, flush=True)
-        raise SystemExit(DIVERGED_EXIT) from None
-    select = cfg.eval.get("select", "best") if validate else "last"
+        raise TrainingDiverged(f"{where}{err}; {kept}") from None
+    select = select if validate else "last"
     chosen = Path(ckpt_cb.best_model_path) if select == "best" and ckpt_cb.best_model_path else last
     ckpt = load_checkpoint(chosen)
     score = ckpt_cb.best_model_score
@@ -103,64 +103,63 @@ def fit_stage(name: str, module: L.LightningModule, dm: L.LightningDataModule, c
             "best_val_mpjpe": float(score) if score is not None else None, "selection": selection}
 
 
-def export(path: Path, kind: str, cfg: dict[str, Any], info: dict[str, Any]) -> None:
-    """A compact, self-contained checkpoint: weights + resolved config (read with weights_only=True)."""
-    save_checkpoint({"kind": kind, "cfg": cfg, **info}, path)
-
-
 def train(cfg: DictConfig) -> dict[str, Any]:
-    if cfg.sampler.get("stop", "last") != "last":
-        raise ValueError("train.py evaluates the last sampling step (sampler.stop=last); choose the step on the "
-                         "validation split afterwards: python eval.py ckpt_path=<refiner.ckpt> eval.split=val sampler.stop=fit")
+    settings = EvalSettings.from_config(cfg.eval, cfg.sampler)
+    if settings.sampler.stop != "last":
+        raise UserError("train.py evaluates the last sampling step (sampler.stop=last); choose the step on the "
+                        "validation split afterwards: python eval.py ckpt_path=<refiner.ckpt> eval.split=val sampler.stop=fit")
     run_dir, resuming = resolve_run_dir(cfg)
     wall: dict[str, float | None] = {"predictor": None, "refiner": None}  # seconds of each trained stage
     L.seed_everything(cfg.seed, workers=True)
-    cfgd = to_dict(cfg)
+    cfgd = stored_config(cfg)
     dm = instantiate(cfg.data)
     ck = run_dir / "checkpoints"
     pred_export = ck / "predictor" / "predictor.ckpt"
 
     # Stage 1: the predictor (or the one given by stages.predictor.ckpt).
     if cfg.stages.predictor.get("ckpt"):
-        src = pred_source = Path(cfg.stages.predictor.ckpt)
-        pmodule, _ = load_drpose(src)
+        given = read_checkpoint(cfg.stages.predictor.ckpt)
+        pmodule, _ = load_drpose(given)
         pred_state = {f"predictor.{k}": v for k, v in pmodule.predictor.state_dict().items()}
-        log.info("stage 1 skipped: predictor from %s", src)
+        pred_selection = read_selection(given.raw, given.path).get("predictor")
+        log.info("stage 1 skipped: predictor from %s", given.path)
     elif resuming and pred_export.is_file():
-        pred_state, pred_source = load_checkpoint(pred_export)["state_dict"], pred_export
+        raw = load_checkpoint(pred_export)
+        pred_state, pred_selection = raw["state_dict"], read_selection(raw, pred_export).get("predictor")
         log.info("stage 1 already done: %s", pred_export)
     else:
-        start, pred_source = time.monotonic(), pred_export
-        info = fit_stage("predictor", predictor_module(cfgd), dm, cfg, run_dir, cfg.stages.predictor.max_epochs, resuming)
+        start = time.monotonic()
+        info = fit_stage("predictor", predictor_module(cfgd), dm, cfg, settings.select, run_dir,
+                         cfg.stages.predictor.max_epochs, resuming)
         wall["predictor"] = round(time.monotonic() - start, 1)
-        export(pred_export, "predictor", cfgd, info)
-        pred_state = info["state_dict"]
+        export_checkpoint(pred_export, "predictor", cfgd, info)
+        pred_state, pred_selection = info["state_dict"], info["selection"]
         log.info("stage 1 done: %s (%s, val MPJPE %s mm)", pred_export, info["selected"], info["best_val_mpjpe"])
-    final = pred_export
 
     # Stage 2: the refiner on the frozen predictor.
-    module = drpose_module(cfgd)
-    module.predictor.load_state_dict({k.removeprefix("predictor."): v for k, v in pred_state.items()})
-    if cfg.refiner.name != NO_REFINER:
+    if cfg.refiner.name == NO_REFINER:
+        ckpt = read_checkpoint(pred_export)
+    else:
+        module = drpose_module(cfgd)
+        module.predictor.load_state_dict({k.removeprefix("predictor."): v for k, v in pred_state.items()})
         start = time.monotonic()
-        info = fit_stage("refiner", module, dm, cfg, run_dir, cfg.stages.refiner.max_epochs, resuming)
+        info = fit_stage("refiner", module, dm, cfg, settings.select, run_dir, cfg.stages.refiner.max_epochs, resuming)
         wall["refiner"] = round(time.monotonic() - start, 1)
         final = ck / "refiner" / "refiner.ckpt"
-        export(final, "drpose", cfgd, {**info, "predictor_selection": read_selection(pred_source).get("predictor")})
-        calibrate_after_training(final, cfg, run_dir)  # the spread's scale, on the validation split only
-        module.load_state_dict(info["state_dict"])
+        exported = export_checkpoint(final, "drpose", cfgd, {**info, "predictor_selection": pred_selection})
+        # the spread's scale, on the validation split only
+        ckpt = calibrate_after_training(read_stored(exported, final), cfg, settings.sampler, run_dir)
         log.info("stage 2 done: %s (%s, val MPJPE %s mm)", final, info["selected"], info["best_val_mpjpe"])
 
-    module, _ = load_drpose(final)  # exactly what eval.py will load
-    extra = {"checkpoint": str(final), "data": cfgd["data"], "training_wall_time_s": wall}
-    return run_test(module, dm, cfg, run_dir, extra=extra)
+    module, _ = load_drpose(ckpt)  # exactly what eval.py builds from the file
+    extra = {"data": cfgd["data"], "training_wall_time_s": wall}
+    return run_test(module, dm, ckpt, settings, cfg, run_dir, extra=extra)
 
 
-@reports_override_errors("train")  # an override Hydra cannot apply: one error line (drpose.errors)
+@reports_override_errors("train")  # an override Hydra cannot apply: one error line
 @hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="train")
 @reports_user_errors
 def main(cfg: DictConfig) -> float | None:
-    configure_threads(cfg.get("threads", "auto"))  # before any torch work (drpose.threads)
     return objective(train(cfg))
 
 

@@ -1,5 +1,5 @@
-"""The Lightning side of the entry points: trainers and loggers from the config, and the test pass that
-every evaluation runs (eval.py, train.py's final test, the calibration fit)."""
+"""The Lightning Trainer and its loggers from the config (``trainer`` and ``logger`` groups), for both
+training stages and every test pass."""
 
 from __future__ import annotations
 
@@ -11,8 +11,7 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
-from drpose.callbacks.evaluation import PoseEvaluation
-from drpose.checkpoint import AtomicCheckpointIO
+from drpose.checkpoints.files import AtomicCheckpointIO
 
 
 def is_multirun() -> bool:
@@ -49,16 +48,3 @@ def build_trainer(cfg: DictConfig, run_dir: Path, callbacks: list[Any], max_epoc
         cfg.trainer, max_epochs=max_epochs, callbacks=callbacks, logger=loggers if loggers else False,
         default_root_dir=str(run_dir), plugins=[AtomicCheckpointIO()], **kw,
     )
-
-
-def evaluation_pass(module: Any, datamodule: L.LightningDataModule, cfg: DictConfig, run_dir: Path, split: str,
-              sampler: dict[str, Any], figures: int = 0, loggers: list[Any] | None = None) -> tuple[PoseEvaluation, L.Trainer]:
-    """One Lightning test pass of ``module`` over ``datamodule``'s ``split`` under ``sampler`` (refine's keywords,
-    ``return_steps`` for every step's curve), scored by :class:`~drpose.callbacks.evaluation.PoseEvaluation`
-    (``figures`` pose figures into ``run_dir/figures``). ``module`` is left as it is (the pass runs
-    ``module.with_sampler(sampler)``). Returns the evaluation (``.results``, ``.evaluator``) and the trainer."""
-    loggers = list(loggers or [])
-    evaluation = PoseEvaluation(datamodule, split, figures=figures, folder=Path(run_dir) / "figures", loggers=loggers)
-    trainer = build_trainer(cfg, run_dir, callbacks=[evaluation], max_epochs=1, loggers=loggers)
-    trainer.test(module.with_sampler(sampler), dataloaders=datamodule.evaluation_loader(split), verbose=False)
-    return evaluation, trainer

@@ -87,7 +87,7 @@ class PoseEvaluator(nn.Module):
         if self.scene_names:
             s = len(self.scene_names)
             self.pck = nn.ModuleDict({m: PCKMetric(num_groups=s, group_names=self.scene_names) for m in names})
-        # Spread of the hypotheses around the reported pose (H >= 2): drpose.calibrate reads it.
+        # Spread of the hypotheses around the reported pose (H >= 2): drpose.evaluation.uncertainty reads it.
         self.uncertainty = UncertaintyMetric() if REPORTED in modes else None
         self.curves = nn.ModuleDict()
         if num_steps > 0:

@@ -1,6 +1,6 @@
 """The prediction overlay: the input frame with its 2D keypoints beside the lifted 3D pose.
 
-Like :mod:`drpose.vis`: matplotlib's Agg canvas without pyplot. The artists are made once and only their
+Like :mod:`drpose.vis.poses`: matplotlib's Agg canvas without pyplot. The artists are made once and only their
 data change from frame to frame (a video renders at several frames per second); :meth:`Overlay.render`
 returns RGB pixels for the MP4 writer, :meth:`Overlay.save` writes a PNG.
 """
@@ -14,7 +14,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from drpose.geometry.skeleton import BONES
-from drpose.vis import SIDE_COLOURS, bone_side, save_figure, to_plot_frame
+from drpose.vis.poses import SIDE_COLOURS, bone_side, save_figure, to_plot_frame
 
 PANEL_INCHES = 4.8
 DPI = 100

@@ -96,7 +96,7 @@ def check_overrides(config_name: str, args: list[str]) -> None:
     from hydra.errors import HydraException
     from omegaconf.errors import ConfigAttributeError, ConfigKeyError
 
-    import drpose.config  # noqa: F401  (its resolvers and structured configs, as the entry points have them)
+    import drpose.cli.hydra_config  # noqa: F401  (its resolvers and structured configs, as the entry points have them)
     from drpose.locations import conf_dir
 
     if any(a.startswith("-") for a in args) or GlobalHydra.instance().is_initialized():

@@ -1,6 +1,6 @@
 """Uncertainty figures: the reliability diagram, the sparsification curve, a pose with per-joint uncertainty.
 
-Like :mod:`drpose.vis`: matplotlib's Agg canvas without pyplot, files written atomically.
+Like :mod:`drpose.vis.poses`: matplotlib's Agg canvas without pyplot, files written atomically.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from drpose.geometry.skeleton import BONES
-from drpose.vis import save_figure, to_plot_frame
+from drpose.vis.poses import save_figure, to_plot_frame
 
 
 def _np(x: Any) -> np.ndarray:

@@ -3,9 +3,9 @@
 Every check runs before the values it guards can reach the weights or a checkpoint: the batch before the
 forward pass, the loss before backward, the gradient norm before the optimizer step, the weights after it
 (before any epoch-end checkpoint). The first failure raises :class:`TrainingDiverged`, naming the stage,
-the epoch and the step; ``train.py`` turns it into one ``error:`` line and exit code
-:data:`DIVERGED_EXIT`. ``SaveOnInterrupt`` does not write non-finite weights, so ``last.ckpt`` keeps the
-last finite state.
+the epoch and the step; every command turns it into one ``error:`` line and exit code
+:data:`drpose.errors.DIVERGED_EXIT` (:mod:`drpose.cli.user_errors`). ``SaveOnInterrupt`` does not write
+non-finite weights, so ``last.ckpt`` keeps the last finite state.
 """
 
 from __future__ import annotations
@@ -16,11 +16,7 @@ from typing import Any
 import lightning as L
 import torch
 
-DIVERGED_EXIT = 3
-
-
-class TrainingDiverged(RuntimeError):
-    """A NaN or infinite value appeared in training; the message says where."""
+from drpose.errors import TrainingDiverged
 
 
 def _tensors(value: Any, name: str = "batch") -> Iterator[tuple[str, torch.Tensor]]:

@@ -1,10 +1,12 @@
 """What a run's numbers depend on besides its config, recorded in ``results.json`` (``provenance``): the code
-version (git commit and whether the tree had uncommitted changes), torch and its intra-op thread count
-(CPU float reductions, hence trained weights, change with it), and the SHA-256 of every data file read.
-Two runs with the same config and seed give the same numbers when these agree."""
+version (git commit and whether the tree had uncommitted changes), torch, the CPU model and torch's intra-op
+thread count (CPU float reductions, hence trained weights, change with both: a rerun on another CPU model
+differed from the first epoch on), and the SHA-256 of every data file read. Two runs with the same config and
+seed give the same numbers when these agree."""
 
 from __future__ import annotations
 
+import platform
 import subprocess
 from pathlib import Path
 from typing import Any
@@ -41,6 +43,17 @@ def data_files(datamodule: Any) -> dict[str, str]:
     return out
 
 
+def cpu_model(cpuinfo: Path = Path("/proc/cpuinfo")) -> str:
+    """The CPU's model name (``model name`` of /proc/cpuinfo; elsewhere what the platform says)."""
+    try:
+        for line in cpuinfo.read_text().splitlines():
+            if line.lower().startswith("model name") and ":" in line:
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine() or "unknown"
+
+
 def provenance(datamodule: Any) -> dict[str, Any]:
-    return {**git_state(conf_dir().parent), "torch": torch.__version__, "threads": torch.get_num_threads(),
-            "data_files": data_files(datamodule)}
+    return {**git_state(conf_dir().parent), "torch": torch.__version__, "cpu": cpu_model(),
+            "threads": torch.get_num_threads(), "data_files": data_files(datamodule)}

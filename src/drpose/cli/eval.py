@@ -11,28 +11,17 @@ import hydra
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
-import drpose.config  # noqa: F401  (registers resolvers)
-from drpose.config_checks import check_data_files
-from drpose.cli_errors import reports_override_errors, reports_user_errors
+import drpose.cli.hydra_config  # noqa: F401  (registers resolvers)
+from drpose.checkpoints.stored import read_checkpoint
+from drpose.cli.config_checks import check_data_files
+from drpose.cli.user_errors import reports_override_errors, reports_user_errors
 from drpose.errors import UserError
+from drpose.evaluation.test_run import run_test
+from drpose.lit.loading import load_drpose
 from drpose.locations import conf_dir
-from drpose.runner import load_drpose, run_test
-from drpose.threads import configure_threads
+from drpose.settings import EvalSettings
 
 FROM_CKPT = "_from_ckpt_"
-
-
-def resolve_checkpoint(path: str) -> Path:
-    """A checkpoint file, or a training run folder (its refiner.ckpt, else its predictor.ckpt)."""
-    p = Path(path)
-    if p.is_dir():
-        for cand in (p / "checkpoints/refiner/refiner.ckpt", p / "checkpoints/predictor/predictor.ckpt"):
-            if cand.is_file():
-                return cand
-        raise FileNotFoundError(f"ckpt_path={path}: no checkpoints/refiner/refiner.ckpt or checkpoints/predictor/predictor.ckpt in it")
-    if not p.is_file():
-        raise FileNotFoundError(f"ckpt_path={path}: no such checkpoint file")
-    return p
 
 
 def data_config(cfg: DictConfig, stored: dict[str, Any]) -> dict[str, Any]:
@@ -68,21 +57,21 @@ def check_validation_split(data_cfg: dict[str, Any], stored: dict[str, Any], pat
 
 
 def evaluate(cfg: DictConfig) -> dict[str, Any]:
-    path = resolve_checkpoint(cfg.ckpt_path)
-    module, stored = load_drpose(path)
+    settings = EvalSettings.from_config(cfg.eval, cfg.sampler)
+    ckpt = read_checkpoint(cfg.ckpt_path)  # the one read of the checkpoint
+    module, stored = load_drpose(ckpt)
     data_cfg = data_config(cfg, stored["data"])
-    if str(cfg.eval.get("split", "test")) == "val":
-        check_validation_split(data_cfg, stored["data"], path)
+    if settings.split == "val":
+        check_validation_split(data_cfg, stored["data"], ckpt.path)
     check_data_files(data_cfg)  # a wrong data.root: one error line, before Lightning prints anything
     dm = instantiate(data_cfg)
-    return run_test(module, dm, cfg, Path(cfg.paths.output_dir), extra={"checkpoint": str(path), "data": data_cfg})
+    return run_test(module, dm, ckpt, settings, cfg, Path(cfg.paths.output_dir), extra={"data": data_cfg})
 
 
-@reports_override_errors("eval")  # an override Hydra cannot apply: one error line (drpose.errors)
+@reports_override_errors("eval")  # an override Hydra cannot apply: one error line
 @hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="eval")
 @reports_user_errors
 def main(cfg: DictConfig) -> float | None:
-    configure_threads(cfg.get("threads", "auto"))  # before any torch work (drpose.threads)
     return objective(evaluate(cfg))
 
 

@@ -1,4 +1,4 @@
-"""Paper-style tables from a sweep's ``summary.csv``: ``python -m drpose.tables table5|table4 <sweep dir>``."""
+"""Paper-style tables from a sweep's ``summary.csv``: ``python -m drpose.reporting.sweep_tables table5|table4 <sweep dir>``."""
 
 from __future__ import annotations
 
@@ -61,7 +61,7 @@ def table4(rows: list[dict[str, str]]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m drpose.tables", description=__doc__)
+    parser = argparse.ArgumentParser(prog="python -m drpose.reporting.sweep_tables", description=__doc__)
     parser.add_argument("table", choices=["table4", "table5"])
     parser.add_argument("sweep_dir")
     parser.add_argument("--metric", default="mpjpe", help="table5 metric: mpjpe or p_mpjpe")
@@ -70,7 +70,7 @@ def main(argv: list[str] | None = None) -> int:
     rows = read_summary(args.sweep_dir)
     print(table5(rows, args.metric) if args.table == "table5" else table4(rows))
     if args.plot and args.table == "table5":
-        from drpose.vis import plot_error_vs_hk
+        from drpose.vis.poses import plot_error_vs_hk
 
         summary = Path(args.sweep_dir) / "summary.csv"
         for mode in ("j_agg", "p_agg"):

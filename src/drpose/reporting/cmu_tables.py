@@ -1,5 +1,5 @@
 """Markdown tables of the CMU benchmark from the files one ``make reproduce-cmu`` invocation wrote:
-``python -m drpose.results docs/results`` (see docs/results.md).
+``python -m drpose.reporting.cmu_tables docs/results`` (see docs/results.md).
 
 The folder's ``manifest.txt`` (written afresh by scripts/reproduce_cmu.sh) lists the files of that
 invocation, and only those are read, so committed files of earlier runs never mix in; without a manifest
@@ -21,7 +21,7 @@ import statistics
 from pathlib import Path
 
 from drpose.reduction_names import REDUCTION_NAMES
-from drpose.tables import table4, table5
+from drpose.reporting.sweep_tables import table4, table5
 
 PROTOCOLS = {"detector": "Detected 2D (headline)", "gt": "Ground-truth 2D"}
 HEADLINE = (("initial", "h1k1", "DC-GCT (initial predictor)", "predictor"),
@@ -225,7 +225,7 @@ def stage_times(run_dir: Path, total: float) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m drpose.results", description=__doc__,
+    parser = argparse.ArgumentParser(prog="python -m drpose.reporting.cmu_tables", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("folder", nargs="?", help="results folder (tables)")
     parser.add_argument("--manifest", type=Path, default=None, help="file list (default <folder>/manifest.txt)")

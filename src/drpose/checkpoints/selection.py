@@ -22,11 +22,9 @@ def stage_selection(select: str, validate: bool, epoch: int | None, max_epochs: 
             "val_mpjpe": None if val_mpjpe is None else float(val_mpjpe)}
 
 
-def read_selection(checkpoint: str | Path) -> dict[str, Any]:
-    """{stage: record} of an exported checkpoint; a Lightning checkpoint gives its epoch only."""
-    from drpose.checkpoint import load_checkpoint
-
-    ckpt = load_checkpoint(Path(checkpoint))
+def read_selection(ckpt: dict[str, Any], path: str | Path) -> dict[str, Any]:
+    """{stage: record} of an exported checkpoint's dict (read from ``path``); a Lightning checkpoint gives
+    its epoch only."""
     kind = ckpt.get("kind") or (ckpt.get("hyper_parameters") or {}).get("kind")
     out: dict[str, Any] = {}
     if kind == "predictor":
@@ -36,6 +34,6 @@ def read_selection(checkpoint: str | Path) -> dict[str, Any]:
         out["refiner"] = ckpt.get("selection")
     if "selection" not in ckpt:
         epoch = ckpt.get("epoch")
-        out = {"note": f"{Path(checkpoint).name} records no selection (a Lightning checkpoint or one exported "
+        out = {"note": f"{Path(path).name} records no selection (a Lightning checkpoint or one exported "
                        f"before selections were stored); epoch index {epoch}"}
     return out
