@@ -14,8 +14,9 @@ missing joints) are still predicted, but flagged. ``keypoints_2d`` (N, 17, 2) pi
 are the 2D input in H36M-17 order before filling, ``image_size`` (N, 2) width and height, ``fps`` () the
 video's frame rate (NaN when the input has none), ``input_kind`` () image | folder | video | keypoints,
 ``crop_origin`` (N, 2) and ``crop_size`` (N, 2) the virtual image the lifter saw, in pixels (the whole image,
-or a crop around a small person: :mod:`drpose.inference.framing`). Detector input adds ``detected`` (N,)
-and BlazePose's own ``landmarks_33`` (N, 33, 2) and ``scores_33`` (N, 33).
+or a crop around a small person: :mod:`drpose.inference.framing`). Detector input adds ``detected`` (N,),
+``damaged`` (N,) (frames decoded only in part: flagged invalid) and BlazePose's own ``landmarks_33``
+(N, 33, 2) and ``scores_33`` (N, 33).
 """
 
 from __future__ import annotations
@@ -158,11 +159,13 @@ def predict(cfg: DictConfig) -> tuple[dict[str, np.ndarray], dict[str, float]]:
     if inp.detections is not None:  # BlazePose places hidden joints too: only frames without a person are filled
         filled = fill_absent_frames(inp.xy, inp.conf, inp.detections.detected, threshold=cfg.conf_threshold,
                                     max_missing_share=cfg.max_missing_share)
+        filled.valid[inp.detections.damaged] = False  # decoded only in part (docs/keypoints.md, "Damaged ...")
     else:
         filled = fill_missing(inp.xy, inp.conf, threshold=cfg.conf_threshold, max_missing_share=cfg.max_missing_share)
     n = len(inp.xy)
     if (~filled.valid).any():
-        log.warning("%d of %d frames have no person or too many missing joints: predicted but flagged valid=False",
+        log.warning("%d of %d frames have no person, too many missing joints or damaged data: predicted but "
+                    "flagged valid=False",
                     (~filled.valid).sum(), n)
     dev = torch.device(cfg.device)
     framing = frame_people(filled.xy, inp, cfg)
@@ -193,7 +196,7 @@ def predict(cfg: DictConfig) -> tuple[dict[str, np.ndarray], dict[str, float]]:
         out["uncertainty"], out["uncertainty_radius90"] = mm(sigma), mm(radius90)
     if inp.detections is not None:
         det = inp.detections
-        out |= {"detected": det.detected, "landmarks_33": det.landmarks.astype(np.float32),
+        out |= {"detected": det.detected, "damaged": det.damaged, "landmarks_33": det.landmarks.astype(np.float32),
                 "scores_33": det.visibility.astype(np.float32)}
     return out, seconds
 

@@ -14,6 +14,7 @@ person (docs/keypoints.md, "Which person").
 
 from __future__ import annotations
 
+import logging
 import os
 import subprocess
 import sys
@@ -26,7 +27,9 @@ import numpy as np
 
 from drpose.errors import UserError
 from drpose.inference.blazepose import NUM_BLAZEPOSE
+from drpose.inference.media_checks import MAX_IMAGE_PIXELS
 
+log = logging.getLogger("drpose")
 WORKER = Path(__file__).with_name("detector_worker.py")
 KEYPOINT_SUFFIXES = (".json", ".npy", ".npz")
 # Where ``make install-detector`` puts the environment: the repository root (also for an editable install).
@@ -35,6 +38,8 @@ DEFAULT_VENV = Path(__file__).resolve().parents[3] / ".venv-detector"
 _RUN_WORKER = "import runpy, sys; sys.argv = sys.argv[1:]; runpy.run_path(sys.argv[0], run_name='__main__')"
 # Quiet MediaPipe's C++ logging (TFLite delegate notices) unless a run fails.
 _QUIET = {"GLOG_minloglevel": "2", "TF_CPP_MIN_LOG_LEVEL": "2"}
+# OpenCV refuses to decode images above this (the formats whose size media_checks does not read: BMP, TIFF, WebP).
+_LIMITS = {"OPENCV_IO_MAX_IMAGE_PIXELS": str(MAX_IMAGE_PIXELS)}
 
 
 @dataclass(frozen=True)
@@ -49,6 +54,8 @@ class Detections:
     frame_ids: list[str]  # image file names or video frame indices
     kind: str  # image | folder | video
     detect_seconds: float  # time inside BlazePose (decoding excluded)
+    damaged: np.ndarray  # (N,) bool: decoded only in part (a truncated photo, a video's last frame read)
+    warnings: list[str]  # what could not be read (drpose.inference.media_reader), logged by detect()
 
     def __len__(self) -> int:
         return len(self.landmarks)
@@ -73,7 +80,7 @@ def _worker(python: Path, *args: str) -> list[str]:
 
 
 def _env() -> dict[str, str]:
-    return {**os.environ, **_QUIET}
+    return {**os.environ, **_QUIET, **_LIMITS}
 
 
 def _failed(what: str, rc: int, stderr: str) -> Exception:
@@ -92,7 +99,9 @@ def _failed(what: str, rc: int, stderr: str) -> Exception:
 
 def detect(path: str | Path, python: str | None = None, box: list[float] | None = None,
            progress: bool = True) -> Detections:
-    """BlazePose on an image, a folder of images (name order) or a video; one entry per frame."""
+    """BlazePose on an image, a folder of images (name order) or a video; one entry per frame decoded.
+
+    What could not be read (:mod:`drpose.inference.media_reader`) is logged as one WARNING line each."""
     from tqdm import tqdm
 
     path = Path(path)
@@ -120,7 +129,10 @@ def detect(path: str | Path, python: str | None = None, box: list[float] | None 
             err.seek(0)
             if rc != 0:
                 raise _failed("detection", rc, err.read())
-        return read_detections(out)
+        det = read_detections(out)
+    for warning in det.warnings:
+        log.warning(warning)
+    return det
 
 
 def read_detections(path: Path) -> Detections:
@@ -130,18 +142,20 @@ def read_detections(path: Path) -> Detections:
             landmarks=d["landmarks"].astype(np.float64), visibility=d["visibility"].astype(np.float64),
             detected=d["detected"].astype(bool), sizes=d["sizes"].astype(np.int64), fps=float(d["fps"]),
             frame_ids=[str(f) for f in d["frame_ids"]], kind=str(d["kind"]),
-            detect_seconds=float(d["detect_seconds"]),
+            detect_seconds=float(d["detect_seconds"]), damaged=d["damaged"].astype(bool),
+            warnings=[str(w) for w in d["warnings"]],
         )
     n = len(det.landmarks)
     if det.landmarks.shape != (n, NUM_BLAZEPOSE, 2) or det.visibility.shape != (n, NUM_BLAZEPOSE) \
-            or det.sizes.shape != (n, 2) or len(det.frame_ids) != n or n == 0:
+            or det.sizes.shape != (n, 2) or len(det.frame_ids) != n or det.damaged.shape != (n,) or n == 0:
         raise RuntimeError(f"detector output {path} is malformed: landmarks {det.landmarks.shape}, "
                            f"visibility {det.visibility.shape}, sizes {det.sizes.shape}, {len(det.frame_ids)} ids")
     return det
 
 
 def read_frames(path: str | Path, python: str | None = None) -> Iterator[np.ndarray]:
-    """The input's frames as RGB uint8 (H, W, 3), decoded by OpenCV in the detector environment."""
+    """The input's frames as RGB uint8 (H, W, 3), decoded by OpenCV in the detector environment; like the
+    detector's, a frame above ``media_checks.DETECT_MAX_PIXELS`` comes reduced to it."""
     py = detector_python(python)
     with tempfile.TemporaryFile(mode="w+b") as err:
         proc = subprocess.Popen(_worker(py, "read-frames", str(path)), stdout=subprocess.PIPE, stderr=err, env=_env())

@@ -1,7 +1,7 @@
 """BlazePose (MediaPipe 0.10.14) on an image, a folder of images or a video; also the overlay MP4 writer.
 
 This file runs under the detector environment's Python (``make install-detector``: ``.venv-detector/``)
-and imports only NumPy, OpenCV and MediaPipe: drpose and its NumPy 2 / protobuf 7 stack are not installed
+and imports only NumPy, OpenCV and MediaPipe (and its sibling files by path): drpose and its NumPy 2 / protobuf 7 stack are not installed
 there. drpose runs it through :mod:`drpose.inference.detector`; they exchange plain-array ``.npz`` files.
 
     python detector_worker.py detect <image|video|folder> <out.npz> [--box X0 Y0 X1 Y1]
@@ -11,7 +11,9 @@ there. drpose runs it through :mod:`drpose.inference.detector`; they exchange pl
 ``detect`` writes ``landmarks`` (N, 33, 2) pixels (NaN where no person was found), ``visibility`` (N, 33)
 (MediaPipe's per-landmark likelihood of being visible, 0 where no person), ``detected`` (N,), ``sizes``
 (N, 2) width and height, ``fps`` (the video's rate, NaN for images), ``frame_ids`` (N,), ``kind``
-(image | folder | video) and ``detect_seconds`` (time spent in BlazePose). It prints ``progress i n``
+(image | folder | video), ``detect_seconds`` (time spent in BlazePose), ``damaged`` (N,) (frames decoded
+only in part) and ``warnings`` (what could not be read: :mod:`drpose.inference.media_reader`, which decodes
+the input and reduces large frames; landmarks are in full-resolution pixels). It prints ``progress i n``
 lines on stdout (n = 0 when the frame count is unknown). A user mistake (unreadable file, empty folder)
 prints one ``error: ...`` line on stderr and exits with code 2.
 """
@@ -19,6 +21,7 @@ prints one ``error: ...`` line on stderr and exits with code 2.
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import sys
 import time
 from pathlib import Path
@@ -26,7 +29,19 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp")
+
+def _sibling(name: str):
+    """A module file beside this one, loaded by path: the detector environment has no drpose package."""
+    spec = importlib.util.spec_from_file_location(f"_drpose_{name}", Path(__file__).with_name(f"{name}.py"))
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+media_reader = _sibling("media_reader")
+InputError = media_reader.InputError
+
 NUM_LANDMARKS = 33
 # The wheel ships pose_landmark_full.tflite only: complexity 1. Lite (0) and heavy (2) would be downloaded.
 MODEL_COMPLEXITY = 1
@@ -39,51 +54,6 @@ GATE = 0.35  # the followed person's box centre may be this many person sizes fr
 SIZE_GATE = (0.7, 1.4)  # and its size this share of the last one
 PATIENCE_S = 1.0  # seconds of video without the person before the whole frame is searched again
 SEARCH_EVERY = 5  # while nobody is found, the tiles are searched on every 5th frame (the whole frame on each)
-
-
-class InputError(Exception):
-    """The input cannot be read: reported as one ``error:`` line, exit code 2."""
-
-
-def image_frames(paths: list[Path]):
-    """(frame id, BGR image) for each image file, in the given order."""
-    for p in paths:
-        img = cv2.imread(str(p), cv2.IMREAD_COLOR)
-        if img is None:
-            raise InputError(f"{p}: OpenCV cannot read this image (corrupt, or not an image format it knows)")
-        yield p.name, img
-
-
-def video_frames(cap: cv2.VideoCapture, path: Path):
-    """(frame index, BGR frame) until the video ends."""
-    i = 0
-    while True:
-        ok, frame = cap.read()
-        if not ok:
-            if i == 0:
-                raise InputError(f"{path}: OpenCV opened the video but could not decode a single frame")
-            return
-        yield str(i), frame
-        i += 1
-
-
-def open_input(path: Path) -> tuple[str, int, float, object]:
-    """(kind, frame count or 0, fps, frame iterator) of an image, a folder of images or a video."""
-    if not path.exists():
-        raise InputError(f"{path}: no such file or folder; give an image, a video or a folder of images")
-    if path.is_dir():
-        images = sorted(p for p in path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES and p.is_file())
-        if not images:
-            raise InputError(f"{path}: the folder holds no image ({', '.join(IMAGE_SUFFIXES)})")
-        return "folder", len(images), float("nan"), image_frames(images)
-    if path.suffix.lower() in IMAGE_SUFFIXES:
-        return "image", 1, float("nan"), image_frames([path])
-    cap = cv2.VideoCapture(str(path))
-    if not cap.isOpened():
-        raise InputError(f"{path}: not an image ({', '.join(IMAGE_SUFFIXES)}) and OpenCV cannot open it as a video")
-    fps = float(cap.get(cv2.CAP_PROP_FPS))
-    count = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
-    return "video", max(count, 0), fps if fps > 0 else float("nan"), video_frames(cap, path)
 
 
 def crop_box(box: list[float] | None, width: int, height: int) -> tuple[int, int, int, int]:
@@ -226,19 +196,20 @@ class Follower:
 def detect(path: Path, out: Path, box: list[float] | None) -> None:
     import mediapipe as mp
 
-    kind, count, fps, frames = open_input(path)
+    media = media_reader.open_input(path)
     # Every frame on its own (static mode): the Follower, not MediaPipe's tracking, links a video's frames.
     pose = mp.solutions.pose.Pose(static_image_mode=True, model_complexity=MODEL_COMPLEXITY,
                                   enable_segmentation=False)
-    ids, sizes, landmarks, visibility, detected = [], [], [], [], []
+    ids, sizes, landmarks, visibility, detected, damaged = [], [], [], [], [], []
     seconds = 0.0
     follower: Follower | None = None
-    for i, (frame_id, bgr) in enumerate(frames):
-        h, w = bgr.shape[:2]
-        region = crop_box(box, w, h)
+    for i, frame in enumerate(media.frames):
+        bgr, (sx, sy) = frame.bgr, frame.scale  # a large frame is reduced (media_reader.DETECT_MAX_PIXELS)
+        x0, y0, x1, y1 = crop_box(box, frame.width, frame.height)  # full-resolution pixels
+        region = (int(x0 / sx), int(y0 / sy), int(np.ceil(x1 / sx)), int(np.ceil(y1 / sy)))
         start = time.perf_counter()
-        if kind == "video":
-            follower = follower or Follower(pose, region, fps)
+        if media.kind == "video":
+            follower = follower or Follower(pose, region, media.fps)
             lm = follower(bgr)
         else:  # a photo: the person BlazePose finds in the whole image (box), else the largest in its tiles
             candidates = search(pose, bgr, region)
@@ -246,28 +217,31 @@ def detect(path: Path, out: Path, box: list[float] | None) -> None:
         seconds += time.perf_counter() - start
         xy = np.full((NUM_LANDMARKS, 2), np.nan, dtype=np.float32)
         vis = np.zeros(NUM_LANDMARKS, dtype=np.float32)
-        if lm is not None:
-            xy[:], vis[:] = lm[:, :2], lm[:, 2]
-        ids.append(frame_id)
-        sizes.append((w, h))
+        if lm is not None:  # back to full-resolution pixels
+            xy[:], vis[:] = lm[:, :2] * (sx, sy), lm[:, 2]
+        ids.append(frame.frame_id)
+        sizes.append((frame.width, frame.height))
         landmarks.append(xy)
         visibility.append(vis)
         detected.append(lm is not None)
-        print(f"progress {i + 1} {count}", flush=True)
+        damaged.append(frame.damaged)
+        print(f"progress {i + 1} {media.count}", flush=True)
     pose.close()
     tmp = out.with_name(out.name + ".part.npz")
     np.savez(tmp, landmarks=np.stack(landmarks), visibility=np.stack(visibility),
-             detected=np.array(detected), sizes=np.array(sizes, dtype=np.int64), fps=np.float64(fps),
-             frame_ids=np.array(ids), kind=np.array(kind), detect_seconds=np.float64(seconds))
+             detected=np.array(detected), damaged=np.array(damaged), sizes=np.array(sizes, dtype=np.int64),
+             fps=np.float64(media.fps), frame_ids=np.array(ids), kind=np.array(media.kind),
+             detect_seconds=np.float64(seconds), warnings=np.array(media.warnings, dtype=str))
     tmp.replace(out)
 
 
 def read_frames(path: Path) -> None:
-    """Each frame as a little-endian int32 header (height, width) and its RGB bytes, on stdout."""
+    """Each frame (reduced like the detector's) as a little-endian int32 header (height, width) and its RGB
+    bytes, on stdout."""
     out = sys.stdout.buffer
-    for _, bgr in open_input(path)[3]:
-        out.write(np.array(bgr.shape[:2], dtype="<i4").tobytes())
-        out.write(np.ascontiguousarray(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)).tobytes())
+    for frame in media_reader.open_input(path).frames:
+        out.write(np.array(frame.bgr.shape[:2], dtype="<i4").tobytes())
+        out.write(np.ascontiguousarray(cv2.cvtColor(frame.bgr, cv2.COLOR_BGR2RGB)).tobytes())
     out.flush()
 
 

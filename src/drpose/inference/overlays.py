@@ -19,11 +19,15 @@ def frame_note(out: dict[str, np.ndarray], i: int) -> str:
     """What the image panel says about frame ``i``: nothing when it is a good estimate."""
     if not out["detected"][i]:
         return "no person found (pose interpolated, valid=False)"
+    if out["damaged"][i]:
+        return "decoded only in part: a truncated file (valid=False)"
     return "" if out["valid"][i] else "too many low-score joints (valid=False)"
 
 
 def draw_frame(fig: Overlay, image: np.ndarray, out: dict[str, np.ndarray], i: int, title: str) -> None:
-    kp = out["keypoints_2d"][i] if out["detected"][i] else None
+    """Frame ``i``; ``image`` may be reduced (a large photo), the keypoints are scaled to it from full resolution."""
+    scale = np.array(image.shape[1::-1]) / out["image_size"][i]  # (2,) x, y
+    kp = out["keypoints_2d"][i] * scale if out["detected"][i] else None
     fig.draw(image, kp, out["pose_3d"][i] / 1000.0, out["hypotheses"][i] / 1000.0, title=title,
              note=frame_note(out, i))
 
