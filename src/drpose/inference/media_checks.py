@@ -3,8 +3,8 @@ data is complete.
 
 OpenCV decodes a JPEG cut short, or a PNG whose compressed rows end early, into a picture whose missing part
 is grey, and says nothing (libjpeg's "Premature end of JPEG file" is a warning on stderr). So the media
-reader (:mod:`drpose.inference.media_reader`) checks the file's structure itself: a PNG's chunks must each
-fit in the file and match their CRC-32 up to ``IEND``; a JPEG's segments must each fit, and its last scan
+reader (:mod:`drpose.inference.media_reader`) checks the file's structure itself: a PNG's chunks (IHDR
+first, at least one IDAT) must each fit in the file and match their CRC-32 up to ``IEND``; a JPEG's segments must each fit, and its last scan
 must be followed by the ``EOI`` marker. Other formats (BMP, TIFF, WebP) are not checked (``format`` "other").
 
 Standard library only: it runs in drpose's environment and, loaded by path, in the detector environment
@@ -53,6 +53,7 @@ def check_png(data: bytes | mmap.mmap) -> ImageCheck:
     """Walk a PNG's chunks (length, type, data, CRC-32 of type and data) from the signature to ``IEND``."""
     width = height = None
     pos = len(PNG_SIGNATURE)
+    seen_idat = False
     while True:
         if pos + 12 > len(data):
             return ImageCheck("png", width, height, f"truncated: the file ends at byte {len(data)} before the "
@@ -67,10 +68,15 @@ def check_png(data: bytes | mmap.mmap) -> ImageCheck:
         if zlib.crc32(data[pos + 4:end - 4]) != crc:
             return ImageCheck("png", width, height, f"corrupt: the CRC-32 of its {name!r} chunk at byte {pos} "
                                                     f"does not match its data")
-        if kind == b"IHDR" and length >= 8:
+        if (pos == len(PNG_SIGNATURE)) != (kind == b"IHDR") or (kind == b"IHDR" and length != 13):
+            return ImageCheck("png", width, height, f"corrupt: a PNG starts with one 13-byte IHDR chunk, found "
+                                                    f"{name!r} of {length} bytes at byte {pos}")
+        if kind == b"IHDR":
             width, height = struct.unpack_from(">II", data, pos + 8)
+        seen_idat |= kind == b"IDAT"
         if kind == b"IEND":
-            return ImageCheck("png", width, height)
+            damage = None if seen_idat else "corrupt: the PNG has no IDAT chunk (no picture data)"
+            return ImageCheck("png", width, height, damage)
         pos = end
 
 
