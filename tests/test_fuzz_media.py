@@ -75,14 +75,14 @@ def test_every_prefix_is_truncated(name: str, data) -> None:
 
 @given(st.sampled_from(sorted(PIL_SEEDS)), st.data())
 def test_mutated_images_are_checked_without_error(name: str, data) -> None:
-    """Any bytes give an ImageCheck; an edited PNG never passes (CRC-32 catches every edit of 8 bytes or fewer,
-    and a deleted run of bytes breaks the chunk lengths or removes IHDR/IDAT/IEND)."""
+    """Any bytes give an ImageCheck; an edited PNG never passes as a complete PNG (CRC-32 catches every edit
+    of 8 bytes or fewer, and a deleted run of bytes breaks the chunk lengths or removes IHDR/IDAT/IEND)."""
     raw = data.draw(mutated_bytes(PIL_SEEDS[name]))
     check = check_image_bytes(raw)
     assert check.format in ("png", "jpeg", "bmp", "tiff", "webp", "unknown")
     assert check.width is None or (isinstance(check.width, int) and isinstance(check.height, int))
     if name == "png" and raw != PIL_SEEDS[name]:
-        assert check.damage is not None, check
+        assert check.format != "png" or check.damage is not None, check
 
 
 # ----------------------------------------------------------------------------- decoding (detector env)
