@@ -175,3 +175,39 @@ def test_predict_on_a_video(tmp_path, tiny_refiner_ckpt):
         assert found.any() and (out["crop_size"][found, 0] < 0.5 * 768).all()
     rendered = list(read_frames(run / "prediction_overlay.mp4"))  # decoded back by OpenCV
     assert len(rendered) == 12 and rendered[0].shape[1] > frames[0].shape[1]
+
+
+def test_cut_video_and_cut_photo_say_what_was_not_read(tmp_path, caplog):
+    """The issue's two silent cases: vtest.avi cut to 200 KB (6 of its 795 frames decode) and messi5.jpg cut to
+    20 KB (OpenCV decodes it half grey)."""
+    video = tmp_path / "vtest_200k.avi"
+    video.write_bytes((MEDIA / "vtest.avi").read_bytes()[:200_000])
+    photo = tmp_path / "messi_20k.jpg"
+    photo.write_bytes((MEDIA / "messi5.jpg").read_bytes()[:20_000])
+    with caplog.at_level("WARNING", logger="drpose"):
+        det = detect(video, progress=False)
+        assert len(det) == 6 and det.damaged.tolist() == [False] * 5 + [True]
+        assert any("read 6 of 795 frames" in r.getMessage() and str(video) in r.getMessage() for r in caplog.records)
+        det = detect(photo, progress=False)
+        assert len(det) == 1 and det.damaged.tolist() == [True] and det.sizes.tolist() == [[548, 342]]
+        assert any("truncated" in r.getMessage() and str(photo) in r.getMessage() for r in caplog.records)
+    empty = tmp_path / "empty.jpg"
+    empty.write_bytes(b"")
+    with pytest.raises(UserError, match=str(empty)):
+        detect(empty, progress=False)
+
+
+def test_large_photos_are_detected_reduced_in_full_resolution_pixels(tmp_path):
+    """messi5.jpg enlarged 5x (PNG, 4.7 MP) and 12x (JPEG, 27 MP, decoded at 1/2 by libjpeg), both above the
+    4.2 MP that detection works at: the landmarks, in full-resolution pixels, are the original's times the
+    enlargement (within 2 % of the person's size)."""
+    small = Image.open(MEDIA / "messi5.jpg").convert("RGB")
+    reference = detect(MEDIA / "messi5.jpg", progress=False).landmarks[0]  # (33, 2)
+    person = np.ptp(reference, axis=0).max()
+    for factor, name in ((5, "big.png"), (12, "bigger.jpg")):
+        big = small.resize((small.width * factor, small.height * factor), Image.BICUBIC)
+        big.save(tmp_path / name, quality=95)
+        det = detect(tmp_path / name, progress=False)
+        assert det.sizes.tolist() == [[small.width * factor, small.height * factor]] and det.detected.all()
+        error = np.linalg.norm(det.landmarks[0] / factor - reference, axis=1)  # (33,) original pixels
+        assert np.median(error) < 0.02 * person, (name, np.median(error), person)
