@@ -34,7 +34,8 @@ test-slow:
 	@$(PYTEST) -q -m "slow" -p no:cacheprovider; rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "make test-slow: no slow tests collected"; exit 0; fi; exit $$rc
 
-# The property-based reader tests (tests/test_fuzz_*.py) with 2,000 examples per reader from a printed seed
+# The property-based reader tests (tests/test_fuzz_*.py) with 2,000 examples per reader (500 per kind of damaged
+# photo or video, each decoded by OpenCV) from a printed seed
 # (replay a failure with `make fuzz SEED=<seed>`); `make test` runs 25 fixed examples per reader.
 SEED ?= $(shell date +%s)
 fuzz:
