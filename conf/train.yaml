@@ -8,6 +8,7 @@ defaults:
   - refiner: sgct_prm
   - sampler: default
   - diffusion: cosine
+  - augment: none
   - trainer: cpu
   - logger: csv
   - paths: default

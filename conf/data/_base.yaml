@@ -8,3 +8,4 @@ stride: 1                              # every n-th frame of each training/valid
 test_stride: 1
 limit: null                            # most rows per split (evenly spaced), null = all
 seed: ${oc.select:seed,1}              # training-batch shuffling: the run's seed (every dataset)
+augment: ${oc.select:augment,null}       # the training augmentation: the run's `augment` group (train.py)

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 from abc import abstractmethod
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 import lightning as L
 from torch.utils.data import DataLoader
 
+from drpose.data.augment_rows import AugmentConfig, RowAugmenter, augment_config
 from drpose.data.dataset import EpochShuffleSampler, PoseArrays, PoseDataset, collate_batch
 from drpose.data.validation import PoseDataError
 
@@ -31,7 +33,9 @@ class PoseDataModule(L.LightningDataModule):
 
     Subject lists ``train_subjects``, ``val_subjects`` and ``test_subjects`` have the same names for
     every dataset; ``stride`` keeps every n-th frame of each clip and ``limit`` caps a split's rows
-    (evenly spaced, so a limited test set still covers every clip).
+    (evenly spaced, so a limited test set still covers every clip). ``augment`` (the ``augment`` config group,
+    :mod:`drpose.data.augment_rows`) replaces training rows by augmented copies; validation and test rows
+    are never augmented.
     """
 
     # What the plain metric names of an evaluation average (drpose.evaluator.PLAIN_AVERAGES): per-category
@@ -51,6 +55,7 @@ class PoseDataModule(L.LightningDataModule):
         test_stride: int = 1,
         limit: int | None = None,
         seed: int = 1,
+        augment: Mapping[str, Any] | None = None,
     ) -> None:
         super().__init__()
         check_disjoint(train_subjects, val_subjects, test_subjects)
@@ -65,11 +70,27 @@ class PoseDataModule(L.LightningDataModule):
         self.test_stride = test_stride
         self.limit = limit
         self.seed = seed
+        self.augment: AugmentConfig = augment_config(augment)
+        if self.augments_training() and num_workers > 0:
+            raise PoseDataError(f"augment.p={self.augment.p} needs data.num_workers=0: the augmentation draws per "
+                                f"epoch in the main process (found data.num_workers={num_workers})")
         self.datasets: dict[str, PoseDataset] = {}
 
     @abstractmethod
     def load_split(self, split: str) -> PoseArrays:
         """All rows of ``split`` ('train', 'val' or 'test'), before ``limit`` is applied."""
+
+    def augments_training(self) -> bool:
+        """Whether training rows are augmented (``augment.p > 0``): the train split then needs its geometry."""
+        return self.augment.p > 0
+
+    def detector_error_model(self) -> Mapping[str, Any] | None:
+        """The model of the 2D input's detector-like errors (DetectorNoiseConfig's fields), None if unknown."""
+        return None
+
+    def exact_2d(self) -> bool:
+        """Whether the 2D input is the exact projection of the 3D (then augmented rows get no 2D errors)."""
+        return False
 
     def has_split(self, split: str) -> bool:
         """Whether ``split`` is configured (a dataset may have no validation split)."""
@@ -91,18 +112,21 @@ class PoseDataModule(L.LightningDataModule):
     def setup(self, stage: str | None = None) -> None:
         wanted = {"fit": ("train", "val"), "validate": ("val",), "test": ("test",), "predict": ("test",)}
         for split in wanted.get(stage, SPLITS) if stage else SPLITS:
-            if split not in self.datasets and self.has_split(split):
-                flip = split == "train" and self.flip_train
-                self.datasets[split] = PoseDataset(self.split_arrays(split), flip=flip)
+            if self.has_split(split):
+                self.dataset(split)
 
     def dataset(self, split: str) -> PoseDataset:
         if split not in self.datasets:
-            self.datasets[split] = PoseDataset(self.split_arrays(split), flip=split == "train" and self.flip_train)
+            ds = PoseDataset(self.split_arrays(split), flip=split == "train" and self.flip_train)
+            if split == "train" and self.augments_training():  # the only split ever augmented
+                ds.row_transform = RowAugmenter(ds.arrays, self.augment, self.seed, self.detector_error_model(),
+                                                exact_2d=self.exact_2d())
+            self.datasets[split] = ds
         return self.datasets[split]
 
     def _loader(self, split: str, shuffle: bool, batch_size: int) -> DataLoader:
         ds = self.dataset(split)
-        sampler = EpochShuffleSampler(len(ds), self.seed) if shuffle else None
+        sampler = EpochShuffleSampler(len(ds), self.seed, on_epoch=ds.set_epoch) if shuffle else None
         return DataLoader(
             ds, batch_size=batch_size, sampler=sampler, collate_fn=collate_batch,
             num_workers=self.num_workers, persistent_workers=self.num_workers > 0,

@@ -13,6 +13,8 @@ dicts of tensors with these keys (shapes for a batch of B):
 - ``index`` (B,) int64 row of the un-flipped sample (seeds the per-sample sampling noise)
 - ``flipped`` (B,) bool
 - any cached per-row tensors set with :meth:`PoseDataset.cache_predictions` (e.g. ``initial`` (B, 17, 3))
+- ``augmented`` (B,) bool, only in a split with a ``row_transform`` (the training augmentation,
+  :mod:`drpose.data.augment_rows`): rows replaced by an augmented copy, whose cached tensors are NaN
 """
 
 from __future__ import annotations
@@ -44,6 +46,13 @@ class PoseArrays:
     scene: np.ndarray | None = None  # (N,)
     scene_names: list[str] = field(default_factory=list)
     resolution: np.ndarray | None = None  # (N, 2) image width, height in pixels
+    # What the training augmentation needs (drpose.data.augment_rows), set by readers that have it: the
+    # world-frame 3D in metres, the camera's world-to-camera transform X_cam = q^-1 (X - t) (q its
+    # camera-to-world quaternion (w, x, y, z), t its centre in metres) and the clip (subject, action) index.
+    world: np.ndarray | None = None  # (N, 17, 3) float64
+    cam_orientation: np.ndarray | None = None  # (N, 4)
+    cam_translation: np.ndarray | None = None  # (N, 3)
+    clip: np.ndarray | None = None  # (N,)
 
     def __post_init__(self) -> None:
         n = len(self.pose_2d)
@@ -51,6 +60,8 @@ class PoseArrays:
             "pose_2d": (n, NUM_JOINTS, 2), "pose_3d": (n, NUM_JOINTS, 3), "root": (n, 3),
             "camera": (n, 9), "action": (n,), "subject": (n,),
         }
+        geometry = {"world": (n, NUM_JOINTS, 3), "cam_orientation": (n, 4), "cam_translation": (n, 3), "clip": (n,)}
+        expect |= {k: shape for k, shape in geometry.items() if getattr(self, k) is not None}
         for name, shape in expect.items():
             got = getattr(self, name).shape
             if tuple(got) != shape:
@@ -69,6 +80,8 @@ class PoseArrays:
             camera=self.camera[rows], action=self.action[rows], subject=self.subject[rows],
             action_names=self.action_names, subject_names=self.subject_names,
             scene=pick(self.scene), scene_names=self.scene_names, resolution=pick(self.resolution),
+            world=pick(self.world), cam_orientation=pick(self.cam_orientation),
+            cam_translation=pick(self.cam_translation), clip=pick(self.clip),
         )
 
 
@@ -98,6 +111,13 @@ class PoseDataset(Dataset):
             mirrored["flipped"] = torch.ones(self.n, dtype=torch.bool)
             base = {k: torch.cat([base[k], mirrored[k]]) for k in base}
         self.tensors = base
+        # The training augmentation's hook: (batch, dataset rows (B,), epoch) -> batch, set by the DataModule.
+        self.row_transform: Callable[[dict[str, torch.Tensor], torch.Tensor, int], dict[str, torch.Tensor]] | None = None
+        self.epoch = 0
+
+    def set_epoch(self, epoch: int) -> None:
+        """The epoch the row transform draws for (the training sampler forwards Lightning's set_epoch)."""
+        self.epoch = int(epoch)
 
     def __len__(self) -> int:
         return len(self.tensors["index"])
@@ -120,7 +140,8 @@ class PoseDataset(Dataset):
 
     def __getitems__(self, rows: list[int]) -> dict[str, torch.Tensor]:
         idx = torch.as_tensor(rows, dtype=torch.int64)
-        return {k: v.index_select(0, idx) for k, v in self.tensors.items()}
+        batch = {k: v.index_select(0, idx) for k, v in self.tensors.items()}
+        return batch if self.row_transform is None else self.row_transform(batch, idx, self.epoch)
 
 
 def collate_batch(batch: dict[str, torch.Tensor] | list[dict[str, torch.Tensor]]) -> dict[str, torch.Tensor]:
@@ -133,11 +154,13 @@ def collate_batch(batch: dict[str, torch.Tensor] | list[dict[str, torch.Tensor]]
 class EpochShuffleSampler(torch.utils.data.Sampler[int]):
     """Random order that depends only on (seed, epoch): resumed runs see the same batches."""
 
-    def __init__(self, n: int, seed: int = 0) -> None:
-        self.n, self.seed, self.epoch = n, int(seed), 0
+    def __init__(self, n: int, seed: int = 0, on_epoch: Callable[[int], None] | None = None) -> None:
+        self.n, self.seed, self.epoch, self.on_epoch = n, int(seed), 0, on_epoch
 
     def set_epoch(self, epoch: int) -> None:  # Lightning calls this before every epoch
         self.epoch = int(epoch)
+        if self.on_epoch is not None:
+            self.on_epoch(self.epoch)
 
     def __len__(self) -> int:
         return self.n

@@ -15,16 +15,23 @@ from __future__ import annotations
 import sys
 import zlib
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, fields
+from dataclasses import asdict
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any
 
 import numpy as np
 
 from drpose.data import detector_noise, pose_file
 from drpose.data.detector_noise import DetectorNoiseConfig, apply_detector_noise
 from drpose.data.pose_file import write_camera_file, write_pose_file
-from drpose.data.validation import PoseDataError, check_pose_array, load_npz, require_file, require_mapping
+from drpose.data.validation import (  # noqa: F401  (config_from_mapping: re-exported for synthetic)
+    PoseDataError,
+    check_pose_array,
+    config_from_mapping,
+    load_npz,
+    require_file,
+    require_mapping,
+)
 from drpose.data.videopose import VideoPoseDataModule
 from drpose.geometry import axes, cameras, projection
 from drpose.geometry.axes import UP_AXES, metres_per_unit, y_up_to_z_up
@@ -38,7 +45,6 @@ SOURCE_UNITS = ("cm", "m", "mm")  # the units data.units accepts
 NOISE_KINDS = {"none": "gt", "detector": "detector"}  # data.noise -> the 2D file's keypoints name
 # The modules whose source is part of the cache key of the files derived here.
 DERIVING_MODULES = (cameras, projection, axes, detector_noise, pose_file)
-T = TypeVar("T")
 
 
 def to_metres_z_up(positions: np.ndarray, units: str, up_axis: str, where: str = "data") -> np.ndarray:
@@ -66,22 +72,6 @@ def recentre_clip(world: np.ndarray, centre: Sequence[float], radius: float) -> 
     out = np.array(world, dtype=np.float64)
     out[..., :2] += shift[:, None]
     return out
-
-
-def config_from_mapping(cls: type[T], values: Mapping[str, Any] | None, where: str) -> T:
-    """A config dataclass from a (Hydra) mapping; missing keys keep their defaults, lists become tuples."""
-    values = dict(values or {})
-    known = [f.name for f in fields(cls)]
-    unknown = sorted(set(values) - set(known))
-    if unknown:
-        raise PoseDataError(f"{where}: unknown key(s) {unknown}; expected some of {known}")
-    as_tuples = {
-        k: tuple(v) if isinstance(v, Sequence) and not isinstance(v, str) else v for k, v in values.items()
-    }
-    try:
-        return cls(**as_tuples)
-    except ValueError as err:
-        raise PoseDataError(f"{where}: {err}") from err
 
 
 def clip_rng(seed: int, subject: str, action: str) -> np.random.Generator:

@@ -9,8 +9,9 @@ from __future__ import annotations
 
 import zipfile
 from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import fields
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -118,3 +119,22 @@ def check_finite(arr: np.ndarray, where: str, frames: np.ndarray | None = None) 
         raise PoseDataError(
             f"{where}: {int(bad.sum())} non-finite values (NaN/inf), first at frame {first}"
         )
+
+
+T = TypeVar("T")
+
+
+def config_from_mapping(cls: type[T], values: Mapping[str, Any] | None, where: str) -> T:
+    """A config dataclass from a (Hydra) mapping; missing keys keep their defaults, lists become tuples."""
+    values = dict(values or {})
+    known = [f.name for f in fields(cls)]
+    unknown = sorted(set(values) - set(known))
+    if unknown:
+        raise PoseDataError(f"{where}: unknown key(s) {unknown}; expected some of {known}")
+    as_tuples = {
+        k: tuple(v) if isinstance(v, Sequence) and not isinstance(v, str) else v for k, v in values.items()
+    }
+    try:
+        return cls(**as_tuples)
+    except ValueError as err:
+        raise PoseDataError(f"{where}: {err}") from err

@@ -35,6 +35,9 @@ from drpose.geometry.skeleton import H36M32_KEPT, LEFT, NUM_JOINTS, RIGHT
 MAX_LENGTH_MISMATCH = 0.05  # largest tolerated 2D/3D frame-count difference, share of the longer one
 UNITS_TO_M = {"m": 1.0, "mm": 1e-3}
 
+# The PoseArrays fields videopose_arrays adds with geometry=True.
+GEOMETRY_KEYS = ("world", "cam_orientation", "cam_translation", "clip")
+
 CameraSource = Mapping[str, Sequence[Camera]] | str | Path
 
 
@@ -51,6 +54,7 @@ class VideoPoseFiles:
     file_2d: Path
     positions_3d: Mapping[str, Mapping[str, Any]]
     positions_2d: Mapping[str, Mapping[str, Any]]
+    metadata_2d: Any = None  # the 2D file's ``metadata`` (its ``noise``: the model of its detector-like errors)
 
     def clips(self, subject: str) -> list[str]:
         """Action names of ``subject`` in the 3D file, sorted."""
@@ -76,7 +80,7 @@ def load_videopose_files(file_3d: str | Path, file_2d: str | Path) -> VideoPoseF
                 raise PoseDataError(f"{path}: {key}[{subject!r}]: subject and action names must be strings, "
                                     f"found {bad!r}")
     _check_symmetry(Path(file_2d), d2.get("metadata"))
-    return VideoPoseFiles(Path(file_3d), Path(file_2d), d3, d2["positions_2d"])
+    return VideoPoseFiles(Path(file_3d), Path(file_2d), d3, d2["positions_2d"], d2.get("metadata"))
 
 
 def _check_symmetry(path: Path, metadata: Any) -> None:
@@ -105,6 +109,7 @@ def videopose_arrays(
     camera_ids: Sequence[int | str] | None = None,
     stride: int = 1,
     skip: Iterable[tuple[str, str]] = (),
+    geometry: bool = False,
 ) -> PoseArrays:
     """One row per kept frame and camera of each selected clip.
 
@@ -113,7 +118,9 @@ def videopose_arrays(
     listed; ``skip`` drops exact (subject, action) pairs; ``camera_ids`` picks cameras by index (int) or
     id (str); ``stride`` keeps frames 0, stride, 2*stride, ... of each clip. Rows are ordered by
     subject (as listed), clip (sorted by name), camera, frame. ``action_names`` are the sorted
-    categories of every clip in the 3D file, so action indices agree across splits.
+    categories of every clip in the 3D file, so action indices agree across splits. ``geometry`` adds what
+    the training augmentation needs (:class:`PoseArrays` ``world``, ``cam_orientation``, ``cam_translation``,
+    ``clip``: the running index of the selected (subject, action) clips).
     """
     if stride < 1:
         raise PoseDataError(f"stride must be a positive integer, found {stride}")
@@ -133,6 +140,7 @@ def videopose_arrays(
 
     categories = files.categories()
     chunks: list[dict[str, np.ndarray]] = []
+    clip_index = 0
     for s_index, subject in enumerate(subjects):
         cams = list(cameras[subject])
         picks = _camera_indices(camera_ids, cams, subject, camera_file)
@@ -143,7 +151,8 @@ def videopose_arrays(
                 p3 = p3[:, list(H36M32_KEPT)]  # (N, 32, 3) -> (N, 17, 3)
             world = p3.astype(np.float64) * units_to_m  # (N, 17, 3) metres
             views = _views(files, subject, action, len(cams), camera_file)
-            labels = {"action": categories.index(action_category(action)), "subject": s_index}
+            labels = {"action": categories.index(action_category(action)), "subject": s_index, "clip": clip_index}
+            clip_index += 1
             for k in picks:
                 where2 = f"{files.file_2d}: positions_2d[{subject!r}][{action!r}][{k}]"
                 p2 = check_pose_array(views[k], where2, (NUM_JOINTS,), 2)
@@ -154,11 +163,13 @@ def videopose_arrays(
             f"no clip of subjects {subjects} in {files.file_3d} is left after the filters "
             f"(actions={list(actions) if actions is not None else None}, {len(skip)} skipped clips)"
         )
-    cat = {k: np.concatenate([c[k] for c in chunks]) for k in chunks[0]}
+    cat = {k: np.concatenate([c[k] for c in chunks]) if geometry or k not in GEOMETRY_KEYS else None
+           for k in chunks[0]}
     return PoseArrays(
         pose_2d=cat["pose_2d"], pose_3d=cat["pose_3d"], root=cat["root"], camera=cat["camera"],
         action=cat["action"], subject=cat["subject"], action_names=categories,
         subject_names=subjects, resolution=cat["resolution"],
+        **{k: cat[k] for k in GEOMETRY_KEYS},
     )
 
 
@@ -251,6 +262,10 @@ def _camera_rows(world: np.ndarray, px: np.ndarray, cam: Camera, labels: dict[st
         "action": np.full(f, labels["action"], dtype=np.int64),
         "subject": np.full(f, labels["subject"], dtype=np.int64),
         "resolution": np.broadcast_to(np.array([cam.res_w, cam.res_h], dtype=np.int64), (f, 2)),
+        "world": world,
+        "cam_orientation": np.broadcast_to(np.asarray(cam.orientation, dtype=np.float64), (f, 4)),
+        "cam_translation": np.broadcast_to(np.asarray(cam.translation, dtype=np.float64), (f, 3)),
+        "clip": np.full(f, labels["clip"], dtype=np.int64),
     }
 
 
@@ -364,5 +379,13 @@ class VideoPoseDataModule(PoseDataModule):
             raise PoseDataError(f"{type(self).__name__}: no subjects configured for the {split} split")
         return videopose_arrays(
             self.files(), self.camera_path, subjects=subjects, units_to_m=UNITS_TO_M[self.units],
-            stride=stride, skip=skip,
+            stride=stride, skip=skip, geometry=split == "train" and self.augments_training(),
         )
+
+    def detector_error_model(self) -> Mapping[str, Any] | None:
+        """The 2D file's own model of its detector-like errors (``metadata.noise``), None if it lists none."""
+        meta = self.files().metadata_2d
+        return meta.get("noise") if isinstance(meta, Mapping) else None
+
+    def exact_2d(self) -> bool:
+        return self.keypoints == "gt"
