@@ -71,9 +71,6 @@ class PoseDataModule(L.LightningDataModule):
         self.limit = limit
         self.seed = seed
         self.augment: AugmentConfig = augment_config(augment)
-        if self.augments_training() and num_workers > 0:
-            raise PoseDataError(f"augment.p={self.augment.p} needs data.num_workers=0: the augmentation draws per "
-                                f"epoch in the main process (found data.num_workers={num_workers})")
         self.datasets: dict[str, PoseDataset] = {}
 
     @abstractmethod
@@ -119,6 +116,9 @@ class PoseDataModule(L.LightningDataModule):
         if split not in self.datasets:
             ds = PoseDataset(self.split_arrays(split), flip=split == "train" and self.flip_train)
             if split == "train" and self.augments_training():  # the only split ever augmented
+                if self.num_workers > 0:
+                    raise PoseDataError(f"augment.p={self.augment.p} needs data.num_workers=0: the augmentation draws "
+                                        f"per epoch in the main process (found data.num_workers={self.num_workers})")
                 ds.row_transform = RowAugmenter(ds.arrays, self.augment, self.seed, self.detector_error_model(),
                                                 exact_2d=self.exact_2d())
             self.datasets[split] = ds

@@ -171,18 +171,21 @@ class DRPoseModule(L.LightningModule):
         """The DataModule caches the frozen predictor's outputs once per split (deterministic in eval mode)."""
         self.trainer.datamodule.cache_predictions(self.cached_poses, splits=("train", "val"))
 
-    def training_condition(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
-        """y_bar (B, 17, 3) of a training batch: the cache, and for the rows the augmentation replaced
-        (``augmented``, :mod:`drpose.data.augment_rows`) the frozen predictor's passes on their new 2D."""
-        y_bar, fresh = batch["y_bar"], batch.get("augmented")
+    def on_after_batch_transfer(self, batch: dict[str, torch.Tensor], dataloader_idx: int) -> dict[str, torch.Tensor]:
+        """Rows the training augmentation replaced (``augmented``, :mod:`drpose.data.augment_rows`) get the frozen
+        predictor's outputs on their new 2D (both flip passes, ``refiner.condition``) in place of the cache's
+        (NaN there); before any callback sees the batch."""
+        fresh = batch.get("augmented")
         if fresh is None or not bool(fresh.any()):
-            return y_bar
-        y_bar = y_bar.clone()
-        y_bar[fresh] = self.conditioning(batch["pose_2d"][fresh]).y_bar
-        return y_bar
+            return batch
+        pred = self.conditioning(batch["pose_2d"][fresh])
+        for name, value in (("initial", pred.initial), ("y_bar", pred.y_bar), ("y_bar_flipped", pred.y_bar_flipped)):
+            if name in batch:
+                batch[name][fresh] = value
+        return batch
 
     def training_step(self, batch: dict[str, torch.Tensor], batch_idx: int) -> torch.Tensor:
-        y0, y_bar, x = batch["pose_3d"], self.training_condition(batch), batch["pose_2d"]  # x0 target: metres
+        y0, y_bar, x = batch["pose_3d"], batch["y_bar"], batch["pose_2d"]  # x0 target: ground truth, metres
         t = self.diffusion.sample_timesteps(len(y0), device=y0.device)  # (B,) per-sample timesteps
         y_t = self.diffusion.q_sample(y0, t, torch.randn_like(y0))  # forward process
         y0_hat = self.refiner(y_t, y_bar, x, t)  # x0-prediction
