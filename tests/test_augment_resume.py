@@ -36,6 +36,10 @@ def augmented_reference(tmp_path_factory) -> dict[str, float]:
     tmp = tmp_path_factory.mktemp("augmented_reference")
     proc = _run(tmp, tmp / "run", *AUGMENT)
     assert proc.returncode == 0, proc.stderr[-3000:]
+    ckpt = tmp / "run" / "checkpoints"
+    frozen = torch.load(ckpt / "predictor" / "predictor.ckpt", weights_only=True)["state_dict"]
+    final = torch.load(ckpt / "refiner" / "refiner.ckpt", weights_only=True)["state_dict"]
+    assert all(torch.equal(v, final[k]) for k, v in frozen.items())  # stage 2 left the predictor as it was
     return _metrics(tmp / "run")
 
 

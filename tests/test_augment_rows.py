@@ -151,7 +151,10 @@ def test_stage_two_recomputes_the_predictor_for_augmented_rows(cmu_dir):
     assert 0 < fresh.sum() < 64
     assert torch.isnan(batch["y_bar"][fresh]).all()  # the cache is stale there
     cached = batch["y_bar"][~fresh].clone()
+    frozen = {k: v.clone() for k, v in predictor.state_dict().items()}
+    predictor.train()  # as Lightning leaves it after a validation pass of a module built in train mode
     batch = module.on_after_batch_transfer(batch, 0)
+    assert all(torch.equal(v, predictor.state_dict()[k]) for k, v in frozen.items())  # BatchNorm untouched
     with torch.no_grad():
         expected = predictor(batch["pose_2d"])  # condition=paper: y_bar = f(x) of the row's own 2D
     torch.testing.assert_close(batch["y_bar"], expected, rtol=1e-5, atol=1e-6)

@@ -178,6 +178,9 @@ class DRPoseModule(L.LightningModule):
         fresh = batch.get("augmented")
         if fresh is None or not bool(fresh.any()):
             return batch
+        # Eval mode again: after each validation Lightning restores every submodule's captured mode, which for a
+        # module built in train mode puts the predictor back in train mode (BatchNorm statistics would move).
+        self.predictor.eval()
         pred = self.conditioning(batch["pose_2d"][fresh])
         for name, value in (("initial", pred.initial), ("y_bar", pred.y_bar), ("y_bar_flipped", pred.y_bar_flipped)):
             if name in batch:
