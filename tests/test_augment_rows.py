@@ -6,7 +6,6 @@ predictor's outputs for augmented rows."""
 from __future__ import annotations
 
 import numpy as np
-import pytest
 import torch
 
 from drpose.data.augment import BONE_GROUPS
