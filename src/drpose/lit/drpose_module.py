@@ -166,6 +166,22 @@ class DRPoseModule(L.LightningModule):
         """The DataModule caches the frozen predictor's outputs once per split (deterministic in eval mode)."""
         self.trainer.datamodule.cache_predictions(self.cached_poses, splits=("train", "val"))
 
+    def on_after_batch_transfer(self, batch: dict[str, torch.Tensor], dataloader_idx: int) -> dict[str, torch.Tensor]:
+        """Rows the training augmentation replaced (``augmented``, :mod:`drpose.data.augment_rows`) get the frozen
+        predictor's outputs on their new 2D (both flip passes, ``refiner.condition``) in place of the cache's
+        (NaN there); before any callback sees the batch."""
+        fresh = batch.get("augmented")
+        if fresh is None or not bool(fresh.any()):
+            return batch
+        # Eval mode again: after each validation Lightning restores every submodule's captured mode, which for a
+        # module built in train mode puts the predictor back in train mode (BatchNorm statistics would move).
+        self.predictor.eval()
+        pred = self.conditioning(batch["pose_2d"][fresh])
+        for name, value in (("initial", pred.initial), ("y_bar", pred.y_bar), ("y_bar_flipped", pred.y_bar_flipped)):
+            if name in batch:
+                batch[name][fresh] = value
+        return batch
+
     def training_step(self, batch: dict[str, torch.Tensor], batch_idx: int) -> torch.Tensor:
         y0, y_bar, x = batch["pose_3d"], batch["y_bar"], batch["pose_2d"]  # x0 target: ground truth, metres
         t = self.diffusion.sample_timesteps(len(y0), device=y0.device)  # (B,) per-sample timesteps
