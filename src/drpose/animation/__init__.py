@@ -1,0 +1,1 @@
+"""BVH export of predicted poses: an animation tools such as Blender open (docs/animation.md)."""
