@@ -38,4 +38,5 @@ batch_size: 256       # frames per model pass
 progress: true        # progress bars over frames (detector, lifting, overlay)
 figure: true          # a Figure-5-style plot of the middle valid frame
 animate: false        # a GIF of the refined sequence
-fps: 25               # GIF frame rate when the input has none (a video's own rate is used otherwise)
+bvh: false            # also prediction.bvh + prediction_held.txt: an animation for Blender & co (docs/animation.md)
+fps: 25               # GIF and BVH frame rate when the input has none (a video's own rate is used otherwise)

@@ -231,6 +231,10 @@ def write_outputs(out: dict[str, np.ndarray], cfg: DictConfig, run_dir: Path) ->
     if cfg.animate:
         fps = float(out["fps"]) if np.isfinite(out["fps"]) else cfg.fps
         vis.animate_poses(out["pose_3d"] / 1000, path.with_suffix(".gif"), fps=fps)
+    if cfg.bvh:  # the animation (docs/animation.md)
+        from drpose.animation.export import prediction_to_bvh
+
+        log.info("animation: %s", prediction_to_bvh(path, fps=None if np.isfinite(out["fps"]) else float(cfg.fps)))
     if cfg.overlay and "detected" in out:
         from drpose.inference.overlays import write_overlay
 

@@ -11,6 +11,8 @@ half a turn when a bone passes through the opposite of its rest direction.
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 from scipy.spatial.transform import Rotation
 
@@ -76,7 +78,10 @@ def continuous_euler(local: np.ndarray) -> np.ndarray:
     time: of the two angle triples of a rotation, (a, b, c) and (a + 180, 180 - b, c + 180), each frame takes
     the one nearest the previous frame's, each angle shifted by whole turns to lie within 180 of it."""
     frames, joints = local.shape[:2]
-    first = Rotation.from_matrix(local.reshape(-1, 3, 3)).as_euler(EULER_ORDER, degrees=True).reshape(frames, joints, 3)
+    with warnings.catch_warnings():  # at the gimbal pose scipy sets the third angle to 0: still the same rotation
+        warnings.filterwarnings("ignore", message="Gimbal lock detected")
+        first = Rotation.from_matrix(local.reshape(-1, 3, 3)).as_euler(EULER_ORDER, degrees=True)
+    first = first.reshape(frames, joints, 3)
     second = first + np.array([180.0, 0.0, 180.0])
     second[..., 1] = 180.0 - first[..., 1]
     out = np.empty_like(first)
