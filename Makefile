@@ -4,7 +4,7 @@ TORCH   ?= torch==2.13.0
 CKPT    ?=
 PYTEST  := $(PY) -m pytest
 
-.PHONY: install install-detector test test-slow fuzz test-all train eval bench table5 reproduce-cmu clean
+.PHONY: install install-detector install-blender test test-slow fuzz test-all train eval bench table5 reproduce-cmu clean
 
 install:
 	python3 -m venv .venv
@@ -23,6 +23,19 @@ install-detector:
 	$(DETECTOR_VENV)/bin/python -m pip install -q -r scripts/detector-requirements.txt
 	$(DETECTOR_VENV)/bin/python -m pip install -q --no-deps mediapipe==0.10.14
 	$(DETECTOR_VENV)/bin/python -c "import mediapipe as mp, cv2; mp.solutions.pose.Pose(model_complexity=1).close(); print('detector ready: mediapipe', mp.__version__, 'opencv', cv2.__version__)"
+
+# Blender as a Python module for the BVH check (docs/animation.md; tests/test_bvh_blender.py, in `make test-slow`):
+# bpy 5.0.1 from PyPI (a Python 3.11 wheel, about 370 MB) in its own environment. Its shared library links the
+# X11/GL client libraries even without a display; on a bare Debian/Ubuntu install them first with
+#   apt-get install libx11-6 libxext6 libxrender1 libxfixes3 libxi6 libxkbcommon0 libsm6 libice6 libgl1 libegl1
+BLENDER_VENV ?= .venv-blender
+install-blender:
+	test -x $(BLENDER_VENV)/bin/python || python3.11 -m venv $(BLENDER_VENV)
+	$(BLENDER_VENV)/bin/python -m pip install -q --upgrade pip
+	$(BLENDER_VENV)/bin/python -m pip install -q bpy==5.0.1
+	@missing="$$(ldd $(BLENDER_VENV)/lib/python3.11/site-packages/bpy/__init__.so | grep 'not found')"; \
+	if [ -n "$$missing" ]; then echo "bpy needs system libraries (see the apt-get line in the Makefile):"; echo "$$missing"; exit 1; fi
+	$(BLENDER_VENV)/bin/python -c "import bpy; print('blender ready: bpy', bpy.app.version_string)"
 
 # pytest exits 5 when it collected no test: for `test` that is a broken set-up (fail loudly); for
 # `test-slow` it only means there is no slow test on this checkout.

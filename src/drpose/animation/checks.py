@@ -3,11 +3,14 @@ and against the predicted pose (next to what rescaling each bone to its fixed le
 
 from __future__ import annotations
 
+import subprocess
 from pathlib import Path
 
 import numpy as np
 
+from drpose.animation.export import animate, frame_rate, world_points, write_animation
 from drpose.animation.hierarchy import H36M_BVH_NAMES
+from drpose.animation.prediction_file import read_prediction
 from drpose.geometry.skeleton import BONES
 from drpose.prepare.bvh import read_bvh
 
@@ -59,3 +62,29 @@ def passes(figures: dict[str, float]) -> bool:
     return (figures["client_vs_fk_max_mm"] <= 1.0
             and figures["client_vs_prediction_max_mm"] <= figures["rescaled_vs_prediction_max_mm"] + 1.0
             and figures["bone_direction_max_deg"] <= 0.5)
+
+
+def blender_joints(bvh: Path, python: Path, script: Path, render: Path | None = None, frame: int = 0) -> np.ndarray:
+    """(F, 17, 3) the named joints as Blender's BVH importer poses them (``script`` = scripts/blender_check.py
+    run by ``python`` of .venv-blender), back in the BVH world frame, cm; optionally a rendered frame."""
+    heads = bvh.with_name(f"{bvh.stem}_blender.npz")
+    command = [str(python), str(script), str(bvh), str(heads)]
+    if render is not None:
+        command += ["--render", str(render), "--frame", str(frame)]
+    done = subprocess.run(command, capture_output=True, text=True)
+    if done.returncode != 0:
+        raise RuntimeError(f"{script} failed ({done.returncode}):\n{done.stdout[-2000:]}\n{done.stderr[-2000:]}")
+    with np.load(heads) as data:
+        names = [str(n) for n in data["names"]]
+        return blender_to_world(data["heads"][:, [names.index(n) for n in H36M_BVH_NAMES]])
+
+
+def check_prediction(prediction: Path, workdir: Path, python: Path, script: Path, fps: float | None = None,
+                     render: Path | None = None, frame: int = 0) -> dict[str, float]:
+    """Write the prediction's BVH into ``workdir``, read it back with Blender and :func:`compare`."""
+    seq = read_prediction(prediction)
+    points = world_points(seq)
+    anim = animate(points, seq.valid, str(prediction))
+    bvh = write_animation(anim, workdir / f"{prediction.stem}.bvh", frame_rate(seq, fps, str(prediction)))
+    client = blender_joints(bvh, python, script, render, frame)
+    return compare(client, file_joints(bvh), points, anim.points, ~anim.held)

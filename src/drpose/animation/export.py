@@ -11,7 +11,7 @@ import numpy as np
 
 from drpose.animation.bvh_writer import write_bvh
 from drpose.animation.hierarchy import end_sites, offsets
-from drpose.animation.prediction_file import read_prediction
+from drpose.animation.prediction_file import PredictedSequence, read_prediction
 from drpose.animation.rotations import continuous_euler, fit_rotations
 from drpose.animation.sequence import (bone_lengths, camera_to_world, held_source, rescale_bones,
                                        usable)
@@ -60,18 +60,28 @@ def write_animation(anim: Animation, bvh: str | Path, fps: float) -> Path:
     return bvh
 
 
+def world_points(seq: PredictedSequence) -> np.ndarray:
+    """(N, 17, 3) the predicted joints in the BVH world frame, cm: pose + estimated root (NaN stays NaN)."""
+    with np.errstate(invalid="ignore"):
+        return camera_to_world(seq.poses + seq.root[:, None])
+
+
+def frame_rate(seq: PredictedSequence, fps: float | None, name: str) -> float:
+    """``fps`` if given, else the file's; a UserError when neither is a positive number."""
+    rate = fps if fps is not None else seq.fps
+    if not (isinstance(rate, float | int) and math.isfinite(rate) and rate > 0):
+        raise UserError(f"{name}: no frame rate (fps is {seq.fps}); give one with --fps (BVH needs a frame time)")
+    return float(rate)
+
+
 def prediction_to_bvh(prediction: str | Path, bvh: str | Path | None = None, fps: float | None = None) -> Path:
     """Write ``bvh`` (default: beside ``prediction`` with the suffix .bvh) from a prediction file; ``fps``
     overrides the file's frame rate and is needed when the file has none (a keypoint file or photos)."""
     prediction = Path(prediction)
     seq = read_prediction(prediction)
-    rate = fps if fps is not None else seq.fps
-    if not (isinstance(rate, float | int) and math.isfinite(rate) and rate > 0):
-        raise UserError(f"{prediction}: no frame rate (fps is {seq.fps}); give one with --fps (BVH needs a frame time)")
-    with np.errstate(invalid="ignore"):
-        points = camera_to_world(seq.poses + seq.root[:, None])  # (N, 17, 3) cm
-    anim = animate(points, seq.valid, str(prediction))
-    out = write_animation(anim, bvh if bvh is not None else prediction.with_suffix(".bvh"), float(rate))
+    rate = frame_rate(seq, fps, str(prediction))
+    anim = animate(world_points(seq), seq.valid, str(prediction))
+    out = write_animation(anim, bvh if bvh is not None else prediction.with_suffix(".bvh"), rate)
     if anim.held.any():
         log.warning("%s: %d of %d frames held the last usable pose (%s)", out, anim.held.sum(), len(anim.held),
                     held_path(out).name)
