@@ -65,7 +65,7 @@ def _stick(a: Vector, b: Vector, radius: float, material: bpy.types.Material) ->
 
 def render(arm: bpy.types.Object, frame: int, path: str, size: int) -> None:
     """One frame with Workbench (CPU, no window): the posed armature drawn as sticks from each bone's head to
-    its children's heads (and to its tail where it has none), on a floor, seen from the front-left."""
+    its children's heads, on a floor, seen from the front-left."""
     scene = bpy.context.scene
     scene.frame_set(frame + 1)
     world = arm.matrix_world
@@ -73,20 +73,19 @@ def render(arm: bpy.types.Object, frame: int, path: str, size: int) -> None:
     material = bpy.data.materials.new("bone")
     material.diffuse_color = (0.85, 0.45, 0.15, 1.0)
     for bone in arm.pose.bones:
-        ends = [heads[c.name] for c in bone.children] or [world @ bone.tail]
-        for end in ends:
+        for end in (heads[c.name] for c in bone.children):  # end sites are no predicted joints: not drawn
             if (end - heads[bone.name]).length > 1e-3:
                 _stick(heads[bone.name], end, 0.022, material)
     points = np.array([list(v) for v in heads.values()])
     low, high = points.min(0), points.max(0)
     centre = Vector(((low + high) / 2).tolist())
-    bpy.ops.mesh.primitive_plane_add(size=4, location=(centre.x, centre.y, float(low[2]) - 0.03))
+    bpy.ops.mesh.primitive_plane_add(size=30, location=(centre.x, centre.y, float(low[2]) - 0.03))
     height = float(high[2] - low[2])
     cam = bpy.data.objects.new("camera", bpy.data.cameras.new("camera"))
     scene.collection.objects.link(cam)
-    cam.location = centre + Vector((-1.3 * height, -2.4 * height, 0.5 * height))
+    cam.location = centre + Vector((-1.0 * height, -2.1 * height, 0.3 * height))
     cam.rotation_euler = (centre - cam.location).to_track_quat("-Z", "Y").to_euler()
-    cam.data.lens = 45
+    cam.data.lens = 50
     scene.camera = cam
     scene.render.engine = "BLENDER_WORKBENCH"
     scene.display.shading.light = "STUDIO"

@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import json
 import platform
+import shlex
 import subprocess
 import sys
 import tempfile
@@ -50,6 +51,7 @@ def main(argv: list[str]) -> None:
     parser.add_argument("--render", type=Path, default=None, help="render a frame of the last source to this PNG")
     parser.add_argument("--render-frame", type=int, default=0)
     parser.add_argument("--output", type=Path, default=REPO / "docs" / "bvh_blender_check.json")
+    parser.add_argument("--note", default="", help="what the sources are (kept in the JSON)")
     parser.add_argument("--blender-python", type=Path, default=REPO / ".venv-blender" / "bin" / "python")
     args = parser.parse_args(argv)
     results = {}
@@ -65,8 +67,9 @@ def main(argv: list[str]) -> None:
             print(label, json.dumps(results[label]))
     bpy_version = subprocess.run([str(args.blender_python), "-c", "import bpy; print(bpy.app.version_string)"],
                                  capture_output=True, text=True).stdout.strip()
-    doc = {"command": "scripts/bvh_blender_figures.py " + " ".join(argv), "blender": bpy_version,
-           "cpu": cpu_model(), "acceptance": "client_vs_fk_max_mm <= 1; client_vs_prediction_max_mm <= "
+    shown = [a for k, a in enumerate(argv) if a != "--note" and (k == 0 or argv[k - 1] != "--note")]
+    doc = {"command": "scripts/bvh_blender_figures.py " + shlex.join(shown), "blender": bpy_version,
+           "cpu": cpu_model(), "note": args.note, "acceptance": "client_vs_fk_max_mm <= 1; client_vs_prediction_max_mm <= "
            "rescaled_vs_prediction_max_mm + 1; bone_direction_max_deg <= 0.5", "results": results}
     args.output.write_text(json.dumps(doc, indent=2) + "\n")
     print(f"wrote {args.output}")

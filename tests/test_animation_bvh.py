@@ -11,8 +11,19 @@ from scipy.spatial.transform import Rotation
 
 from drpose.animation.checks import bone_angles_deg, file_joints
 from drpose.animation.cli import main as bvh_main
-from drpose.animation.export import animate, held_path, prediction_to_bvh, write_animation
-from drpose.animation.hierarchy import EULER_ORDER, H36M_BVH_NAMES, JOINT_INDEX, JOINTS, REST_DIRECTIONS
+from drpose.animation.export import (
+    animate,
+    held_path,
+    prediction_to_bvh,
+    write_animation,
+)
+from drpose.animation.hierarchy import (
+    EULER_ORDER,
+    H36M_BVH_NAMES,
+    JOINT_INDEX,
+    JOINTS,
+    REST_DIRECTIONS,
+)
 from drpose.animation.rotations import continuous_euler
 from drpose.errors import UserError
 from drpose.geometry.skeleton import BONES, NUM_JOINTS, PARENTS

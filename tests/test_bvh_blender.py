@@ -8,9 +8,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_animation_bvh import camera_mm, world_clip, write_prediction
 
 from drpose.animation.checks import check_prediction
-from test_animation_bvh import camera_mm, world_clip, write_prediction
 
 REPO = Path(__file__).resolve().parents[1]
 BLENDER_PYTHON = REPO / ".venv-blender" / "bin" / "python"

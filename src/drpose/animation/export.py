@@ -13,8 +13,13 @@ from drpose.animation.bvh_writer import write_bvh
 from drpose.animation.hierarchy import end_sites, offsets
 from drpose.animation.prediction_file import PredictedSequence, read_prediction
 from drpose.animation.rotations import continuous_euler, fit_rotations
-from drpose.animation.sequence import (bone_lengths, camera_to_world, held_source, rescale_bones,
-                                       usable)
+from drpose.animation.sequence import (
+    bone_lengths,
+    camera_to_world,
+    held_source,
+    rescale_bones,
+    usable,
+)
 from drpose.errors import UserError
 from drpose.io import atomic_write_text
 
