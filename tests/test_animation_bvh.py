@@ -102,16 +102,18 @@ def test_the_file_format(tmp_path):
     assert all(len(v.split(".")[1]) >= 5 for v in row)
 
 
-def test_no_twist_flip_when_a_forearm_swings_through_the_opposite_of_rest():
-    frames = 120
-    angles = np.linspace(0.0, 2 * np.pi, frames)  # one full turn about the elbow's x axis, through +Y
+def test_no_twist_flip_when_a_forearm_circles_near_the_opposite_of_rest():
+    frames, tilt = 73, np.radians(10.0)
+    theta = np.linspace(0.0, 2 * np.pi, frames)  # a cone 10 degrees around +Y, the opposite of rest (-Y)
+    forearm = np.stack([np.sin(tilt) * np.cos(theta), np.full(frames, np.cos(tilt)), np.sin(tilt) * np.sin(theta)], -1)
     poses = np.repeat(rest_pose()[None], frames, axis=0)
-    poses[:, 13] = poses[:, 12] + LENGTHS[13] * np.stack([0 * angles, -np.cos(angles), np.sin(angles)], -1)
+    poses[:, 13] = poses[:, 12] + LENGTHS[13] * forearm
     anim = animate(poses, np.ones(frames, bool), "test")
     elbow = anim.local[:, JOINT_INDEX["LElbow"]]  # (F, 3, 3)
     steps = Rotation.from_matrix(elbow[1:] @ np.swapaxes(elbow[:-1], 1, 2)).magnitude()
-    assert np.allclose(steps, angles[1] - angles[0], atol=1e-9)  # each frame turns by the swing alone
-    assert np.abs(np.diff(anim.euler, axis=0)).max() < np.degrees(angles[1]) + 1e-6
+    swing = np.arccos(np.clip((forearm[1:] * forearm[:-1]).sum(-1), -1, 1))  # 0.87 degrees a frame
+    assert np.allclose(steps, swing, atol=1e-9)  # each frame turns by the swing alone, no twist
+    assert np.abs(np.diff(anim.euler, axis=0)).max() < 10.0
 
 
 def test_euler_angles_unwrap_over_whole_turns_and_through_the_gimbal_pose():
@@ -183,3 +185,19 @@ def test_the_command_line(tmp_path, capsys):
     assert exit_info.value.code == 2 and capsys.readouterr().err.count("error:") == 1
     assert bvh_main([str(path), "--fps", "24", "--output", str(tmp_path / "out.bvh")]) == 0
     assert read_bvh(tmp_path / "out.bvh").fps == 24.0 and (tmp_path / "out_held.txt").is_file()
+
+
+def test_predict_with_bvh_true_writes_the_animation_beside_the_npz(tmp_path, tiny_refiner_ckpt):
+    from conftest import compose
+    from test_predict import keypoint_file
+
+    from drpose.predict import predict, write_outputs
+
+    path, _, _ = keypoint_file(tmp_path)  # 7 frames, frame 3 without a person
+    cfg = compose("predict", tmp_path, [f"input={path}", f"ckpt_path={tiny_refiner_ckpt}", "sampler.H=2",
+                                        "sampler.K=2", "progress=false", "figure=false", "bvh=true", "fps=12"])
+    out, _ = predict(cfg)
+    npz = write_outputs(out, cfg, tmp_path)
+    motion = read_bvh(npz.with_suffix(".bvh"))
+    assert len(motion) == 7 and motion.fps == 12.0  # a keypoint file has no frame rate: the config's
+    assert np.loadtxt(held_path(npz.with_suffix(".bvh")), dtype=int).tolist() == [0, 0, 0, 1, 0, 0, 0]
