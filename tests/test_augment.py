@@ -8,6 +8,7 @@ import pytest
 
 from drpose.data import augment as T
 from drpose.geometry.skeleton import BONES, PARENTS
+
 from helpers import bone_lengths
 
 

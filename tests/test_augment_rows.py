@@ -12,6 +12,7 @@ from drpose.data.augment import BONE_GROUPS
 from drpose.data.cmu import CMUDataModule
 from drpose.geometry.cameras import image_coordinates
 from drpose.geometry.skeleton import BONES
+
 from helpers import bone_lengths
 
 SUBJECTS = ["CMU35", "CMU02-cc"]

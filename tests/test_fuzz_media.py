@@ -19,7 +19,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from fuzzing import PROFILE, mutated_bytes
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from PIL import Image
@@ -30,6 +29,8 @@ from drpose.inference.media_checks import (
     PNG_SIGNATURE,
     check_image_bytes,
 )
+
+from fuzzing import PROFILE, mutated_bytes
 
 PROBE = Path(__file__).with_name("media_probe.py")
 DETECTOR_PYTHON = DEFAULT_VENV / "bin" / "python"
