@@ -4,7 +4,7 @@ TORCH   ?= torch==2.13.0
 CKPT    ?=
 PYTEST  := $(PY) -m pytest
 
-.PHONY: install install-detector install-blender test test-slow fuzz test-all train eval bench table5 reproduce-cmu clean
+.PHONY: install install-detector install-blender lint test test-unit test-e2e test-slow fuzz test-all train eval bench table5 reproduce-cmu clean
 
 install:
 	python3 -m venv .venv
@@ -24,7 +24,7 @@ install-detector:
 	$(DETECTOR_VENV)/bin/python -m pip install -q --no-deps mediapipe==0.10.14
 	$(DETECTOR_VENV)/bin/python -c "import mediapipe as mp, cv2; mp.solutions.pose.Pose(model_complexity=1).close(); print('detector ready: mediapipe', mp.__version__, 'opencv', cv2.__version__)"
 
-# Blender as a Python module for the BVH check (docs/animation.md; tests/test_bvh_blender.py, in `make test-slow`):
+# Blender as a Python module for the BVH check (docs/animation.md; tests/e2e/test_bvh_blender.py, in `make test-slow`):
 # bpy 5.0.1 from PyPI (a Python 3.11 wheel, about 370 MB) in its own environment. Its shared library links the
 # X11/GL client libraries even without a display; on a bare Debian/Ubuntu install them first with
 #   apt-get install libx11-6 libxext6 libxrender1 libxfixes3 libxi6 libxkbcommon0 libsm6 libice6 libgl1 libegl1
@@ -37,23 +37,34 @@ install-blender:
 	if [ -n "$$missing" ]; then echo "bpy needs system libraries (see the apt-get line in the Makefile):"; echo "$$missing"; exit 1; fi
 	$(BLENDER_VENV)/bin/python -c "import bpy; print('blender ready: bpy', bpy.app.version_string)"
 
-# pytest exits 5 when it collected no test: for `test` that is a broken set-up (fail loudly); for
-# `test-slow` it only means there is no slow test on this checkout.
+lint:
+	$(PY) -m ruff check .
+
+# The tests come in three tiers (tests/README.md): tests/unit/ (fast, nothing trained), tests/e2e/ (commands
+# end to end; what trains shares one tiny trained run, copied per test), tests/fuzz/ (property tests of every
+# reader on mutated files). `make test` runs all three without the slow ones. pytest exits 5 when it collected
+# no test: for `test` that is a broken set-up (fail loudly); for `test-slow` it only means there is none.
 test:
-	@$(PYTEST) -q -m "not slow and not cuda" -p no:cacheprovider; rc=$$?; \
+	@$(PYTEST) -q -m "not slow and not cuda" -p no:cacheprovider --durations=15; rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "make test: pytest collected no tests (exit 5)"; exit 1; fi; exit $$rc
+
+test-unit:
+	$(PYTEST) -q -m "not slow and not cuda" -p no:cacheprovider tests/unit
+
+test-e2e:
+	$(PYTEST) -q -m "not slow and not cuda" -p no:cacheprovider tests/e2e
 
 test-slow:
 	@$(PYTEST) -q -m "slow" -p no:cacheprovider; rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "make test-slow: no slow tests collected"; exit 0; fi; exit $$rc
 
-# The property-based reader tests (tests/test_fuzz_*.py) with 2,000 examples per reader (500 per kind of damaged
+# The property-based reader tests (tests/fuzz/) with 2,000 examples per reader (500 per kind of damaged
 # photo or video, each decoded by OpenCV) from a printed seed
 # (replay a failure with `make fuzz SEED=<seed>`); `make test` runs 25 fixed examples per reader.
 SEED ?= $(shell date +%s)
 fuzz:
 	@echo "make fuzz: hypothesis seed $(SEED)"
-	DRPOSE_FUZZ=full $(PYTEST) -q -p no:cacheprovider tests/test_fuzz_*.py --hypothesis-seed=$(SEED) --hypothesis-show-statistics
+	DRPOSE_FUZZ=full $(PYTEST) -q -p no:cacheprovider tests/fuzz/ --hypothesis-seed=$(SEED) --hypothesis-show-statistics
 
 test-all:
 	$(PYTEST) -q -p no:cacheprovider

@@ -78,3 +78,13 @@ def tiny_refiner_ckpt(tmp_path_factory) -> Path:
     tmp = tmp_path_factory.mktemp("tiny_refiner")
     cfg = compose("train", tmp, [*TINY, "predictor=mlp", "refiner=sgct", "refiner.num_layers=2"])
     return Path(train(cfg)["checkpoint"])
+
+
+@pytest.fixture
+def tiny_run(tiny_refiner_ckpt, tmp_path) -> Path:
+    """A copy of the session's tiny training run folder (checkpoints, results.json) for one test: runs write
+    beside the checkpoint (calibrated copies, stop sidecars), so no test sees another's files."""
+    import shutil
+
+    run = tiny_refiner_ckpt.parents[2]
+    return Path(shutil.copytree(run, tmp_path / run.name))

@@ -1,4 +1,4 @@
-"""Shared pieces of the property-based reader tests (tests/test_fuzz_*.py): settings profiles, mutation
+"""Shared pieces of the property-based reader tests (tests/fuzz/): settings profiles, mutation
 strategies and the reader contract.
 
 The contract of every reader a user feeds: a (mutated) file either loads into finite, well-shaped arrays,

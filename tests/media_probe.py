@@ -1,4 +1,4 @@
-"""Run by tests/test_fuzz_media.py under the detector environment's Python (it has OpenCV, drpose does not).
+"""Run by tests/fuzz/test_fuzz_media.py under the detector environment's Python (it has OpenCV, drpose does not).
 
     python media_probe.py seeds <folder>   writes the seed media, prints their description as one JSON line
     python media_probe.py serve            for each input path on stdin, one JSON line of what

@@ -32,7 +32,7 @@ from drpose.inference.media_checks import (
 
 from fuzzing import PROFILE, mutated_bytes
 
-PROBE = Path(__file__).with_name("media_probe.py")
+PROBE = Path(__file__).resolve().parents[1] / "media_probe.py"
 DETECTOR_PYTHON = DEFAULT_VENV / "bin" / "python"
 needs_detector = pytest.mark.skipif(not DETECTOR_PYTHON.is_file(),
                                     reason=f"detector environment {DEFAULT_VENV} missing: run `make install-detector`")

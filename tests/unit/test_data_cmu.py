@@ -16,7 +16,7 @@ from drpose.geometry.cameras import project_to_2d
 
 from conftest import compose
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 SHARED = Path(os.environ.get("DRPOSE_SHARED", REPO.parent / "shared"))
 CMU = SHARED / "data" / "cmu"
 

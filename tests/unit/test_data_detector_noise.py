@@ -113,7 +113,7 @@ def test_mean_error_without_swaps_matches_rayleigh_means() -> None:
 def test_defaults_reproduce_the_cmu_detector_error_level() -> None:
     # The CMU benchmark's fixed detector 2D (README: mean error 7.7 px): the default model applied to
     # its exact 2D gives a mean error within 5% of the real file's, measured here on both.
-    shared = os.environ.get("DRPOSE_SHARED", Path(__file__).resolve().parents[1] / ".." / "shared")
+    shared = os.environ.get("DRPOSE_SHARED", Path(__file__).resolve().parents[2] / ".." / "shared")
     cmu = Path(shared) / "data" / "cmu"
     if not (cmu / "data_2d_cmu_gt.npz").is_file():
         pytest.skip(f"CMU benchmark files not found under {cmu} (set DRPOSE_SHARED)")

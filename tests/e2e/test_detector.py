@@ -20,7 +20,7 @@ from drpose.inference.blazepose import BLAZEPOSE33_NAMES
 from drpose.inference.detector import DEFAULT_VENV, VideoWriter, detect, read_frames
 
 MEDIA = Path("/usr/share/doc/opencv-doc/examples/data")
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 LM = {name: i for i, name in enumerate(BLAZEPOSE33_NAMES)}
 
 pytestmark = [

@@ -16,7 +16,7 @@ from drpose.prepare.asf_amc import AsfAmcError, read_amc, read_asf
 from drpose.prepare.bvh import BvhError, read_bvh
 from drpose.prepare.mocap_import import load_config, map_joints, parse_units, resample, slerp
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 SHARED = Path(os.environ.get("DRPOSE_SHARED", REPO.parent / "shared"))
 CMU = SHARED / "data" / "cmu"
 RAW = CMU / "raw"

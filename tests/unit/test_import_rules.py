@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-SRC = Path(__file__).resolve().parents[1] / "src" / "drpose"
+SRC = Path(__file__).resolve().parents[2] / "src" / "drpose"
 NEVER_DATA = ("models", "diffusion", "inference", "prepare", "vis")
 
 

@@ -23,7 +23,7 @@ from drpose.geometry.skeleton import BONES
 from conftest import compose
 from helpers import bone_lengths
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 SHARED = Path(os.environ.get("DRPOSE_SHARED", REPO / ".." / "shared"))
 SUBJECTS = ("A", "B", "C")
 GEN = SyntheticConfig(frames_per_clip=200)

@@ -88,7 +88,7 @@ def quick_result(tmp_path_factory) -> dict:
     out = tmp / "bench.json"
     threads = torch.get_num_threads()
     try:
-        # The compiled rows are left out here (tens of seconds of compile); tests/test_compiled_sampler.py
+        # The compiled rows are left out here (tens of seconds of compile); tests/unit/test_compiled_sampler.py
         # checks the compiled sampler against eager.
         main(["--quick", "--threads", "1", "--no-compile", "--out", str(out), "--cache-dir", str(tmp / "cache")])
     finally:

@@ -31,7 +31,7 @@ from drpose.geometry.skeleton import flip_pose
 
 from helpers import hypothesis_noise
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 
 # ----------------------------------------------------------------------------------------------- helpers

@@ -12,7 +12,7 @@ from test_animation_bvh import camera_mm, world_clip, write_prediction
 
 from drpose.animation.checks import check_prediction
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 BLENDER_PYTHON = REPO / ".venv-blender" / "bin" / "python"
 SCRIPT = REPO / "scripts" / "blender_check.py"
 

@@ -16,7 +16,7 @@ from drpose.protocols import CMU_SUBJECTS
 
 cdfwrite = pytest.importorskip("cdflib.cdfwrite")
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 SHARED = Path(os.environ.get("DRPOSE_SHARED", REPO.parent / "shared"))
 SUBJECTS = ("S1", "S5", "S6", "S7", "S8", "S9", "S11")
 

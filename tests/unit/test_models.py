@@ -25,7 +25,7 @@ from drpose.models.htnet import LimbPooling, ModulatedGraphConv
 from drpose.models.layers import DropPath, JointSelfAttention, sinusoidal_embedding
 from drpose.models.sgct import ChebConv
 
-CONF = Path(__file__).resolve().parents[1] / "conf"
+CONF = Path(__file__).resolve().parents[2] / "conf"
 PERM = list(FLIP_PERM)
 PREDICTORS = ("dcgct", "htnet", "mlp")
 

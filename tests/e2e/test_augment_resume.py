@@ -1,6 +1,6 @@
 """The augmentation end to end at tiny size: ``augment=all`` reaches the training rows of both stages (and no
 other split), and a run killed mid-epoch in stage 2 then resumed ends with the uninterrupted run's numbers
-(the pattern of tests/test_resume.py)."""
+(the pattern of tests/e2e/test_resume.py)."""
 
 from __future__ import annotations
 

@@ -14,7 +14,7 @@ from drpose.data.validation import PoseDataError
 
 from conftest import compose
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 CMU = Path(os.environ.get("DRPOSE_SHARED", REPO.parent / "shared")) / "data" / "cmu"
 FRAMES = 30  # frames kept of each clip
 

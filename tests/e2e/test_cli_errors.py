@@ -18,7 +18,7 @@ import pytest
 from drpose.cli.user_errors import reports_user_errors
 from drpose.errors import USER_ERROR_EXIT, UserError
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 
 def one_error_line(stderr: str, *fragments: str) -> str:
