@@ -7,4 +7,6 @@ flip_train: true                       # every training frame also seen mirrored
 stride: 1                              # every n-th frame of each training/validation clip
 test_stride: 1
 limit: null                            # most rows per split (evenly spaced), null = all
+window: 1                              # frames of 2D per sample (odd; 1 = single-frame): cmu, h36m, synthetic, mocap
+causal: false                          # window ends at the sample's frame (no future frame) instead of centring on it
 seed: ${oc.select:seed,1}              # training-batch shuffling: the run's seed (every dataset)

@@ -8,8 +8,14 @@ from collections.abc import Sequence
 import lightning as L
 from torch.utils.data import DataLoader
 
-from drpose.data.dataset import EpochShuffleSampler, PoseArrays, PoseDataset, collate_batch
+from drpose.data.dataset import (
+    EpochShuffleSampler,
+    PoseArrays,
+    PoseDataset,
+    collate_batch,
+)
 from drpose.data.validation import PoseDataError
+from drpose.data.windows import check_window
 
 SPLITS = ("train", "val", "test")
 
@@ -31,12 +37,16 @@ class PoseDataModule(L.LightningDataModule):
 
     Subject lists ``train_subjects``, ``val_subjects`` and ``test_subjects`` have the same names for
     every dataset; ``stride`` keeps every n-th frame of each clip and ``limit`` caps a split's rows
-    (evenly spaced, so a limited test set still covers every clip).
+    (evenly spaced, so a limited test set still covers every clip). ``window`` > 1 (odd) gives every
+    sample the 2D of that many consecutive frames around it (``causal``: ending at it), for the
+    DataModules whose ``supports_windows`` is true (:mod:`drpose.data.windows`).
     """
 
     # What the plain metric names of an evaluation average (drpose.evaluator.PLAIN_AVERAGES): per-category
     # means, averaged ("groups", action-wise), unless a dataset's literature averages over frames.
     plain_average = "groups"
+    # Whether ``load_split`` honours ``self.window`` / ``self.causal`` (clips of consecutive frames).
+    supports_windows = False
 
     def __init__(
         self,
@@ -51,9 +61,16 @@ class PoseDataModule(L.LightningDataModule):
         test_stride: int = 1,
         limit: int | None = None,
         seed: int = 1,
+        window: int = 1,
+        causal: bool = False,
     ) -> None:
         super().__init__()
         check_disjoint(train_subjects, val_subjects, test_subjects)
+        self.window, self.causal = check_window(window, causal)
+        if self.window > 1 and not self.supports_windows:
+            raise PoseDataError(f"data.window={self.window}: {type(self).__name__} has no clips of consecutive "
+                                "frames to take windows from; windows need data=cmu, h36m, synthetic or mocap "
+                                "(or data.window=1)")
         self.train_subjects = list(train_subjects)
         self.val_subjects = list(val_subjects)
         self.test_subjects = list(test_subjects)

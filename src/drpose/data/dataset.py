@@ -12,6 +12,10 @@ dicts of tensors with these keys (shapes for a batch of B):
 - ``scene`` (B,) int64 index into ``PoseArrays.scene_names`` (3DHP; -1 elsewhere)
 - ``index`` (B,) int64 row of the un-flipped sample (seeds the per-sample sampling noise)
 - ``flipped`` (B,) bool
+- ``clip``, ``view``, ``frame`` (B,) int64: the sample's clip (numbered within the split), camera (its index
+  among the subject's cameras) and frame in the clip at the file's rate (-1 where a dataset has no order)
+- ``pose_2d_window`` (B, T, 17, 2) float32, only with ``data.window=T`` > 1: the 2D of the T frames around
+  the sample (causal: ending at it) from its own clip and camera (:mod:`drpose.data.windows`)
 - any cached per-row tensors set with :meth:`PoseDataset.cache_predictions` (e.g. ``initial`` (B, 17, 3))
 """
 
@@ -24,6 +28,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
+from drpose.data.windows import FrameWindows
 from drpose.geometry.cameras import flip_camera
 from drpose.geometry.skeleton import NUM_JOINTS, flip_pose
 from drpose.seeds import epoch_seed
@@ -44,6 +49,10 @@ class PoseArrays:
     scene: np.ndarray | None = None  # (N,)
     scene_names: list[str] = field(default_factory=list)
     resolution: np.ndarray | None = None  # (N, 2) image width, height in pixels
+    clip: np.ndarray | None = None  # (N,) clip within the split, -1 = unknown
+    view: np.ndarray | None = None  # (N,) camera within the subject's cameras, -1 = unknown
+    frame: np.ndarray | None = None  # (N,) frame in the clip at the file's rate, -1 = unknown
+    windows: FrameWindows | None = None  # with data.window > 1: each row's window of 2D frames
 
     def __post_init__(self) -> None:
         n = len(self.pose_2d)
@@ -55,8 +64,11 @@ class PoseArrays:
             got = getattr(self, name).shape
             if tuple(got) != shape:
                 raise ValueError(f"PoseArrays.{name}: expected shape {shape}, got {tuple(got)}")
-        if self.scene is None:
-            self.scene = np.full(n, -1, dtype=np.int64)
+        for name in ("scene", "clip", "view", "frame"):
+            if getattr(self, name) is None:
+                setattr(self, name, np.full(n, -1, dtype=np.int64))
+        if self.windows is not None and len(self.windows.rows) != n:
+            raise ValueError(f"PoseArrays.windows: {len(self.windows.rows)} windows for {n} rows")
 
     def __len__(self) -> int:
         return len(self.pose_2d)
@@ -69,6 +81,8 @@ class PoseArrays:
             camera=self.camera[rows], action=self.action[rows], subject=self.subject[rows],
             action_names=self.action_names, subject_names=self.subject_names,
             scene=pick(self.scene), scene_names=self.scene_names, resolution=pick(self.resolution),
+            clip=pick(self.clip), view=pick(self.view), frame=pick(self.frame),
+            windows=None if self.windows is None else self.windows.subset(rows),
         )
 
 
@@ -86,7 +100,15 @@ class PoseDataset(Dataset):
             "subject": t(arrays.subject, torch.int64), "scene": t(arrays.scene, torch.int64),
             "index": torch.arange(self.n, dtype=torch.int64),
             "flipped": torch.zeros(self.n, dtype=torch.bool),
+            "clip": t(arrays.clip, torch.int64), "view": t(arrays.view, torch.int64),
+            "frame": t(arrays.frame, torch.int64),
         }
+        # Windows are gathered per batch from the frames (M, 17, 2), then their mirrors (M..2M-1).
+        self.frames_2d: torch.Tensor | None = None
+        if arrays.windows is not None:
+            frames = t(arrays.windows.frames_2d)  # (M, 17, 2)
+            self.frames_2d = torch.cat([frames, flip_pose(frames)]) if flip else frames  # (M or 2M, 17, 2)
+            base["window_rows"] = t(arrays.windows.rows, torch.int64)  # (N, T)
         if flip:
             mirrored = dict(base)
             mirrored["pose_2d"] = flip_pose(base["pose_2d"])
@@ -96,6 +118,8 @@ class PoseDataset(Dataset):
             mirrored["root"] = root
             mirrored["camera"] = flip_camera(base["camera"])
             mirrored["flipped"] = torch.ones(self.n, dtype=torch.bool)
+            if "window_rows" in base:
+                mirrored["window_rows"] = base["window_rows"] + len(arrays.windows.frames_2d)
             base = {k: torch.cat([base[k], mirrored[k]]) for k in base}
         self.tensors = base
 
@@ -116,11 +140,14 @@ class PoseDataset(Dataset):
             self.set_cache(name, torch.cat([recorded, mirrored]) if self.flip else recorded)
 
     def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
-        return {k: v[i] for k, v in self.tensors.items()}
+        return {k: v[0] for k, v in self.__getitems__([i]).items()}
 
     def __getitems__(self, rows: list[int]) -> dict[str, torch.Tensor]:
         idx = torch.as_tensor(rows, dtype=torch.int64)
-        return {k: v.index_select(0, idx) for k, v in self.tensors.items()}
+        batch = {k: v.index_select(0, idx) for k, v in self.tensors.items()}
+        if "window_rows" in batch:
+            batch["pose_2d_window"] = self.frames_2d[batch.pop("window_rows")]  # (B, T, 17, 2)
+        return batch
 
 
 def collate_batch(batch: dict[str, torch.Tensor] | list[dict[str, torch.Tensor]]) -> dict[str, torch.Tensor]:

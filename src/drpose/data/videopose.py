@@ -28,8 +28,13 @@ from drpose.data.validation import (
     require_known,
     require_mapping,
 )
+from drpose.data.windows import check_window, concatenate_windows, sequence_windows
 from drpose.geometry.calibration import load_cameras
-from drpose.geometry.cameras import Camera, normalize_screen_coordinates, world_to_camera
+from drpose.geometry.cameras import (
+    Camera,
+    normalize_screen_coordinates,
+    world_to_camera,
+)
 from drpose.geometry.skeleton import H36M32_KEPT, LEFT, NUM_JOINTS, RIGHT
 
 MAX_LENGTH_MISMATCH = 0.05  # largest tolerated 2D/3D frame-count difference, share of the longer one
@@ -105,6 +110,8 @@ def videopose_arrays(
     camera_ids: Sequence[int | str] | None = None,
     stride: int = 1,
     skip: Iterable[tuple[str, str]] = (),
+    window: int = 1,
+    causal: bool = False,
 ) -> PoseArrays:
     """One row per kept frame and camera of each selected clip.
 
@@ -112,9 +119,12 @@ def videopose_arrays(
     ``units_to_m`` scales the 3D file to metres. ``actions`` keeps clips whose full name or category is
     listed; ``skip`` drops exact (subject, action) pairs; ``camera_ids`` picks cameras by index (int) or
     id (str); ``stride`` keeps frames 0, stride, 2*stride, ... of each clip. Rows are ordered by
-    subject (as listed), clip (sorted by name), camera, frame. ``action_names`` are the sorted
-    categories of every clip in the 3D file, so action indices agree across splits.
+    subject (as listed), clip (sorted by name), camera, frame, and numbered by clip (in that order), camera
+    (index in the subject's list) and frame. ``action_names`` are the sorted categories of every clip in
+    the 3D file, so action indices agree across splits. ``window`` > 1 adds each row's window of 2D frames
+    at the full frame rate (:mod:`drpose.data.windows`; ``causal``: the frames ending at the row's).
     """
+    window, causal = check_window(window, causal)
     if stride < 1:
         raise PoseDataError(f"stride must be a positive integer, found {stride}")
     if not units_to_m > 0:
@@ -132,7 +142,9 @@ def videopose_arrays(
     clips = _select_clips(files, subjects, actions, skip)
 
     categories = files.categories()
+    clip_index = 0
     chunks: list[dict[str, np.ndarray]] = []
+    sequences: list[tuple[np.ndarray, np.ndarray]] = []  # (every frame's 2D, the kept rows' windows)
     for s_index, subject in enumerate(subjects):
         cams = list(cameras[subject])
         picks = _camera_indices(camera_ids, cams, subject, camera_file)
@@ -143,12 +155,17 @@ def videopose_arrays(
                 p3 = p3[:, list(H36M32_KEPT)]  # (N, 32, 3) -> (N, 17, 3)
             world = p3.astype(np.float64) * units_to_m  # (N, 17, 3) metres
             views = _views(files, subject, action, len(cams), camera_file)
-            labels = {"action": categories.index(action_category(action)), "subject": s_index}
+            labels = {"action": categories.index(action_category(action)), "subject": s_index, "clip": clip_index}
+            clip_index += 1
             for k in picks:
                 where2 = f"{files.file_2d}: positions_2d[{subject!r}][{action!r}][{k}]"
                 p2 = check_pose_array(views[k], where2, (NUM_JOINTS,), 2)
                 n = _common_length(len(world), len(p2), files, subject, action, k)
-                chunks.append(_camera_rows(world[:n:stride], p2[:n:stride], cams[k], labels))
+                frames = np.arange(0, n, stride)  # (F,) the kept frames
+                chunks.append(_camera_rows(world[frames], p2[frames], cams[k], {**labels, "view": k}, frames))
+                if window > 1:
+                    every = normalize_screen_coordinates(p2[:n].astype(np.float64), cams[k].res_w, cams[k].res_h)
+                    sequences.append((every, sequence_windows(n, frames, window, causal)))  # (n, 17, 2), (F, T)
     if not chunks:
         raise PoseDataError(
             f"no clip of subjects {subjects} in {files.file_3d} is left after the filters "
@@ -158,7 +175,8 @@ def videopose_arrays(
     return PoseArrays(
         pose_2d=cat["pose_2d"], pose_3d=cat["pose_3d"], root=cat["root"], camera=cat["camera"],
         action=cat["action"], subject=cat["subject"], action_names=categories,
-        subject_names=subjects, resolution=cat["resolution"],
+        subject_names=subjects, resolution=cat["resolution"], clip=cat["clip"], view=cat["view"],
+        frame=cat["frame"], windows=concatenate_windows(sequences, causal) if window > 1 else None,
     )
 
 
@@ -238,8 +256,9 @@ def _common_length(n3: int, n2: int, files: VideoPoseFiles, subject: str, action
     return min(n3, n2)
 
 
-def _camera_rows(world: np.ndarray, px: np.ndarray, cam: Camera, labels: dict[str, int]) -> dict[str, np.ndarray]:
-    """Rows of one clip seen by one camera: world metres (F, 17, 3), pixels (F, 17, 2)."""
+def _camera_rows(world: np.ndarray, px: np.ndarray, cam: Camera, labels: dict[str, int],
+                 frames: np.ndarray) -> dict[str, np.ndarray]:
+    """Rows of one clip seen by one camera: world metres (F, 17, 3), pixels (F, 17, 2), frame numbers (F,)."""
     xyz = world_to_camera(world, cam.orientation, cam.translation)  # (F, 17, 3) camera frame
     root = xyz[:, 0]  # (F, 3) trajectory
     f = len(world)
@@ -250,6 +269,9 @@ def _camera_rows(world: np.ndarray, px: np.ndarray, cam: Camera, labels: dict[st
         "camera": np.broadcast_to(cam.intrinsic_vector(), (f, 9)),
         "action": np.full(f, labels["action"], dtype=np.int64),
         "subject": np.full(f, labels["subject"], dtype=np.int64),
+        "clip": np.full(f, labels["clip"], dtype=np.int64),
+        "view": np.full(f, labels["view"], dtype=np.int64),
+        "frame": np.asarray(frames, dtype=np.int64),
         "resolution": np.broadcast_to(np.array([cam.res_w, cam.res_h], dtype=np.int64), (f, 2)),
     }
 
@@ -271,8 +293,11 @@ class VideoPoseDataModule(PoseDataModule):
     Validation: with ``val_subjects`` set, those subjects; otherwise, with ``val_clip_every = n > 0``,
     the n-th, 2n-th, ... clip (sorted by name, skipped clips left out) of each training subject is
     held out of training and forms the validation split (:meth:`held_out_clips` lists them); with
-    ``n = 0`` there is no validation split. Train uses ``stride``, val and test ``test_stride``.
+    ``n = 0`` there is no validation split. Train uses ``stride``, val and test ``test_stride``; windows
+    (``window``, ``causal``) always hold consecutive frames at the file's rate.
     """
+
+    supports_windows = True
 
     def __init__(
         self,
@@ -364,5 +389,5 @@ class VideoPoseDataModule(PoseDataModule):
             raise PoseDataError(f"{type(self).__name__}: no subjects configured for the {split} split")
         return videopose_arrays(
             self.files(), self.camera_path, subjects=subjects, units_to_m=UNITS_TO_M[self.units],
-            stride=stride, skip=skip,
+            stride=stride, skip=skip, window=self.window, causal=self.causal,
         )
