@@ -110,7 +110,8 @@ def smooth_sequences(poses: np.ndarray, sequence: np.ndarray, frame: np.ndarray,
     return out
 
 
-def smoothness_errors(pred: np.ndarray, target: np.ndarray, sequence: np.ndarray, frame: np.ndarray) -> dict[str, float]:
+def smoothness_errors(pred: np.ndarray, target: np.ndarray, sequence: np.ndarray,
+                      frame: np.ndarray) -> dict[str, float]:
     """Frame-wise MPJPE, MPJVE and acceleration error (units of the poses) over sequences of consecutive frames."""
     order = np.lexsort((frame, sequence))
     p, t = torch.as_tensor(pred[order]), torch.as_tensor(target[order])  # (N, J, C)

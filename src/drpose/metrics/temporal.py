@@ -155,7 +155,8 @@ class TemporalErrorMetric(Metric):
             window = start[:, None] + torch.arange(span + 1, device=start.device)  # (M, span + 1)
             terms = error(pred[window], target[window]).flatten()  # (M,) one term per pair / triple
             group = rows["group"][start]  # (M,)
-            sums[name] = torch.zeros(self.num_groups, dtype=torch.float64, device=terms.device).index_add(0, group, terms)
+            zeros = torch.zeros(self.num_groups, dtype=torch.float64, device=terms.device)  # (G,)
+            sums[name] = zeros.index_add(0, group, terms)
             counts[name] = torch.bincount(group, minlength=self.num_groups)  # (G,)
             has = counts[name] > 0
             nan = torch.tensor(float("nan"), dtype=torch.float64)
