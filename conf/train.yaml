@@ -44,7 +44,7 @@ stages:
     # The stage-1 loss of each predictor (docs/method.md#training): DC-GCT is trained with the weighted
     # MPJPE, HTNet with plain MPJPE. A new predictor adds its entry, or set stages.predictor.loss directly.
     loss: ${stages.predictor.loss_by_predictor.${predictor.name}}
-    loss_by_predictor: {dcgct: weighted_mpjpe, htnet: mpjpe, mlp: mpjpe}
+    loss_by_predictor: {dcgct: weighted_mpjpe, htnet: mpjpe, mlp: mpjpe, tcn: mpjpe}  # tcn: as VideoPose3D
   refiner:
     max_epochs: 10
     loss: weighted_mpjpe

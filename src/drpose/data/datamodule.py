@@ -144,9 +144,10 @@ class PoseDataModule(L.LightningDataModule):
         """The dataset :meth:`evaluation_loader` serves for ``split``."""
         return self.dataset(split)
 
-    def cache_predictions(self, predict, splits: Sequence[str] = ("train", "val")) -> None:
+    def cache_predictions(self, predict, splits: Sequence[str] = ("train", "val"), inputs: str = "pose_2d") -> None:
         """Per-row caches of the frozen predictor in each configured split of ``splits``:
-        ``predict(pose_2d (N, 17, 2))`` gives, for each name, (its value for every recorded row, its value for
-        that row's mirrored copy) (:meth:`drpose.data.dataset.PoseDataset.cache_predictions`)."""
+        ``predict(pose_2d (N, 17, 2))`` (``inputs="pose_2d_window"``: the rows' windows (N, T, 17, 2), a slice
+        at a time) gives, for each name, (its value for every recorded row, its value for that row's mirrored
+        copy) (:meth:`drpose.data.dataset.PoseDataset.cache_predictions`)."""
         for split in [s for s in splits if self.has_split(s)]:
-            self.dataset(split).cache_predictions(predict)
+            self.dataset(split).cache_predictions(predict, inputs)

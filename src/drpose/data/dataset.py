@@ -28,7 +28,8 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from drpose.data.windows import FrameWindows
+from drpose.data.validation import PoseDataError
+from drpose.data.windows import FrameWindows, WindowView
 from drpose.geometry.cameras import flip_camera
 from drpose.geometry.skeleton import NUM_JOINTS, flip_pose
 from drpose.seeds import epoch_seed
@@ -132,11 +133,21 @@ class PoseDataset(Dataset):
             raise ValueError(f"cache '{name}' has {len(values)} rows for a dataset of {len(self)}")
         self.tensors[name] = values
 
-    def cache_predictions(self, predict: Callable[[torch.Tensor], dict[str, tuple[torch.Tensor, torch.Tensor]]]) -> None:
+    def cache_predictions(self, predict: Callable[[torch.Tensor], dict[str, tuple[torch.Tensor, torch.Tensor]]],
+                          inputs: str = "pose_2d") -> None:
         """Fill the per-row caches from ``predict(pose_2d (N, 17, 2))`` on the recorded rows, which gives for
         each name (its value for every row, its value for that row's mirrored copy): rows N..2N-1 of a
-        flip-augmented dataset get the second."""
-        for name, (recorded, mirrored) in predict(self.tensors["pose_2d"][: self.n]).items():
+        flip-augmented dataset get the second. ``inputs="pose_2d_window"`` passes the rows' windows instead,
+        gathered a slice at a time (:class:`~drpose.data.windows.WindowView`)."""
+        if inputs == "pose_2d_window":
+            if self.frames_2d is None:
+                raise PoseDataError("a temporal predictor needs windows of frames: set data.window")
+            rows = WindowView(self.frames_2d, self.tensors["window_rows"][: self.n])  # (N, T, 17, 2) lazily
+        elif inputs == "pose_2d":
+            rows = self.tensors["pose_2d"][: self.n]  # (N, 17, 2)
+        else:
+            raise ValueError(f"cache_predictions: inputs must be 'pose_2d' or 'pose_2d_window', got {inputs!r}")
+        for name, (recorded, mirrored) in predict(rows).items():
             self.set_cache(name, torch.cat([recorded, mirrored]) if self.flip else recorded)
 
     def __getitem__(self, i: int) -> dict[str, torch.Tensor]:

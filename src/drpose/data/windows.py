@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import torch
 
 from drpose.data.validation import PoseDataError
 
@@ -76,3 +77,16 @@ def concatenate_windows(parts: list[tuple[np.ndarray, np.ndarray]], causal: bool
         rows=np.concatenate([w + o for (_, w), o in zip(parts, offsets)]).astype(np.int64),
         causal=causal,
     )
+
+
+class WindowView:
+    """Windows of many rows, gathered a slice at a time: ``len()`` and ``view[a:b]`` -> (b - a, T, 17, 2)."""
+
+    def __init__(self, frames_2d: torch.Tensor, rows: torch.Tensor) -> None:
+        self.frames_2d, self.rows = frames_2d, rows  # (M, 17, 2), (N, T)
+
+    def __len__(self) -> int:
+        return len(self.rows)
+
+    def __getitem__(self, rows: slice) -> torch.Tensor:
+        return self.frames_2d[self.rows[rows]]  # (b, T, 17, 2)

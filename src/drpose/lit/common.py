@@ -7,7 +7,8 @@ from collections.abc import Callable
 import torch
 from torch import nn
 
-from drpose.geometry.skeleton import flip_pose
+from drpose.errors import UserError
+from drpose.geometry.skeleton import NUM_JOINTS, flip_pose
 from drpose.metrics.losses import mpjpe_loss, weighted_mpjpe
 
 LOSSES: dict[str, Callable[[torch.Tensor, torch.Tensor], torch.Tensor]] = {
@@ -64,8 +65,38 @@ def check_condition(condition: str) -> str:
     return condition
 
 
+# The batch key a predictor reads: a window of frames (B, T, 17, 2) for a temporal one (``temporal = True``,
+# e.g. predictor=tcn), the sample's own frame (B, 17, 2) otherwise.
+WINDOW_KEY = "pose_2d_window"
+
+
+def predictor_input_key(predictor: nn.Module) -> str:
+    """``pose_2d_window`` for a temporal predictor, else ``pose_2d``."""
+    return WINDOW_KEY if getattr(predictor, "temporal", False) else "pose_2d"
+
+
+def predictor_input(predictor: nn.Module, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+    """What ``predictor`` reads of a batch: (B, T, 17, 2) for a temporal predictor, else (B, 17, 2)."""
+    key = predictor_input_key(predictor)
+    if key not in batch:
+        raise UserError(f"the predictor {type(predictor).__name__} reads windows of frames, but the batches have "
+                        f"none: set data.window (odd, >= its receptive field {getattr(predictor, 'receptive_field', '?')})")
+    return batch[key]
+
+
+def check_windows(predictor: nn.Module, window: int, causal: bool) -> None:
+    """A temporal predictor needs the DataModule's windows to hold its receptive field, causal as it is."""
+    if not getattr(predictor, "temporal", False):
+        return
+    rf, own_causal = int(predictor.receptive_field), bool(predictor.causal)
+    if window < rf or own_causal != bool(causal):
+        raise UserError(f"predictor {type(predictor).__name__} (receptive field {rf}, causal={own_causal}) needs "
+                        f"data.window >= {rf} and data.causal={str(own_causal).lower()}; the data has "
+                        f"data.window={window}, data.causal={str(bool(causal)).lower()}")
+
+
 def predictor_passes(predictor: nn.Module, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """f(x) and f(flip x), both (B, 17, 3), from one predictor call on (2B, 17, 2)."""
+    """f(x) and f(flip x), both (B, 17, 3), from one predictor call on (2B, 17, 2) (or windows (2B, T, 17, 2))."""
     plain, mirrored = predictor(torch.cat([x, flip_pose(x)])).chunk(2)
     return plain, mirrored
 
@@ -93,7 +124,8 @@ def predict_with_flip(predictor: nn.Module, x: torch.Tensor, flip: bool = True) 
 @torch.inference_mode()
 def predict_dataset(predictor: nn.Module, pose_2d: torch.Tensor, chunk: int = 8192) -> tuple[torch.Tensor, torch.Tensor]:
     """Frozen predictor over a whole split (chunked): f(x) and f(flip x), (N, 17, 3) each, for the
-    per-dataset caches of the initial and the conditioning poses."""
+    per-dataset caches of the initial and the conditioning poses. ``pose_2d``: (N, 17, 2), or anything that
+    gives the windows (b, T, 17, 2) of a slice of rows (:class:`drpose.data.windows.WindowView`)."""
     was_training = predictor.training
     predictor.eval()
     device = next(predictor.parameters()).device
@@ -104,6 +136,6 @@ def predict_dataset(predictor: nn.Module, pose_2d: torch.Tensor, chunk: int = 81
         mirrored.append(b.cpu())
     predictor.train(was_training)
     if not plain:
-        empty = pose_2d.new_zeros((0, pose_2d.shape[1], 3))
+        empty = torch.zeros((0, NUM_JOINTS, 3))
         return empty, empty.clone()
     return torch.cat(plain), torch.cat(mirrored)

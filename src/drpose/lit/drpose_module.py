@@ -19,10 +19,13 @@ from drpose.geometry.skeleton import flip_pose
 from drpose.lit.common import (
     CONDITION_OF_OLD_CHECKPOINTS,
     check_condition,
+    check_windows,
     conditioning,
     flip_mean,
     lightning_optimizers,
     predict_dataset,
+    predictor_input,
+    predictor_input_key,
     predictor_passes,
 )
 from drpose.metrics.functional import mpjpe
@@ -130,7 +133,8 @@ class DRPoseModule(L.LightningModule):
         return self.conditioning(x)[0]
 
     def conditioning(self, x: torch.Tensor) -> PredictorOutputs:
-        """The frozen predictor's outputs for 2D poses x (B, 17, 2), each (B, 17, 3) (:class:`PredictorOutputs`)."""
+        """The frozen predictor's outputs for 2D poses x (B, 17, 2) (a temporal predictor: windows (B, T, 17, 2)),
+        each (B, 17, 3) (:class:`PredictorOutputs`)."""
         with torch.no_grad():
             plain, mirrored = predictor_passes(self.predictor, x)
         return PredictorOutputs(flip_mean(plain, mirrored), *conditioning(plain, mirrored, self.condition),
@@ -159,7 +163,7 @@ class DRPoseModule(L.LightningModule):
     # ---- stage 2 training -------------------------------------------------------------------------
     def cached_poses(self, pose_2d: torch.Tensor) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
         """What the DataModule caches per row (:meth:`drpose.data.datamodule.PoseDataModule.cache_predictions`):
-        for 2D poses x (N, 17, 2), each name's value for x and for its mirror flip(x): ``initial`` (flip TTA),
+        for 2D poses x (N, 17, 2) (windows of them for a temporal predictor), each name's value for x and for its mirror flip(x): ``initial`` (flip TTA),
         ``y_bar`` and ``y_bar_flipped`` (the conditioning of the normal and the mirrored pass). One predictor
         pass serves both: f(x) and f(flip x) of x are f(flip x') and f(x') of its mirror x' = flip x."""
         plain, mirrored = predict_dataset(self.predictor, pose_2d)  # (N, 17, 3) each
@@ -169,7 +173,9 @@ class DRPoseModule(L.LightningModule):
 
     def on_fit_start(self) -> None:
         """The DataModule caches the frozen predictor's outputs once per split (deterministic in eval mode)."""
-        self.trainer.datamodule.cache_predictions(self.cached_poses, splits=("train", "val"))
+        dm = self.trainer.datamodule
+        check_windows(self.predictor, getattr(dm, "window", 1), getattr(dm, "causal", False))
+        dm.cache_predictions(self.cached_poses, splits=("train", "val"), inputs=predictor_input_key(self.predictor))
 
     def training_step(self, batch: dict[str, torch.Tensor], batch_idx: int) -> torch.Tensor:
         y0, y_bar, x = batch["pose_3d"], batch["y_bar"], batch["pose_2d"]  # x0 target: ground truth, metres
@@ -198,7 +204,7 @@ class DRPoseModule(L.LightningModule):
     def predict_batch(self, batch: dict[str, torch.Tensor]):
         """(initial (B, 17, 3), hypotheses (B, H, 17, 3) or None, steps (B, K, H, 17, 3) or None, flip_gap
         (B, 17, 3)) of a test batch, under the module's sampler settings (steps with ``return_steps``)."""
-        pred = self.conditioning(batch["pose_2d"])
+        pred = self.conditioning(predictor_input(self.predictor, batch))  # (B, 17, 3) each
         if self.refiner is None:
             return pred.initial, None, None, pred.flip_gap
         return (pred.initial, *self.hypotheses(batch, pred.y_bar, pred.y_bar_flipped), pred.flip_gap)

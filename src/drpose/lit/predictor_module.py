@@ -9,7 +9,12 @@ import lightning as L
 import torch
 from torchmetrics import MeanMetric
 
-from drpose.lit.common import lightning_optimizers, predict_with_flip
+from drpose.lit.common import (
+    check_windows,
+    lightning_optimizers,
+    predict_with_flip,
+    predictor_input,
+)
 from drpose.metrics.functional import mpjpe
 
 
@@ -33,14 +38,18 @@ class PredictorModule(L.LightningModule):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return predict_with_flip(self.predictor, x, flip=True)
 
+    def on_fit_start(self) -> None:
+        dm = self.trainer.datamodule
+        check_windows(self.predictor, getattr(dm, "window", 1), getattr(dm, "causal", False))
+
     def training_step(self, batch: dict[str, torch.Tensor], batch_idx: int) -> torch.Tensor:
-        pred = self.predictor(batch["pose_2d"])  # (B, 17, 3)
+        pred = self.predictor(predictor_input(self.predictor, batch))  # (B, 17, 3)
         loss = self.loss_fn(pred, batch["pose_3d"])
         self.log("train/loss", loss, prog_bar=True, on_step=True, on_epoch=True, batch_size=len(pred))
         return loss
 
     def validation_step(self, batch: dict[str, torch.Tensor], batch_idx: int) -> None:
-        pred = self(batch["pose_2d"])
+        pred = self(predictor_input(self.predictor, batch))  # (B, 17, 3), flip TTA
         self.val_mpjpe.update(mpjpe(pred, batch["pose_3d"]) * 1000.0)  # frame-wise, mm
 
     def on_validation_epoch_end(self) -> None:
