@@ -140,3 +140,35 @@ def test_bad_windows_are_refused(files, tmp_path) -> None:
         module(folder, window=3, causal="yes")
     with pytest.raises(PoseDataError, match="data.window=3: MPIINF3DHPDataModule has no clips"):
         MPIINF3DHPDataModule(root=tmp_path, window=3)
+
+
+def test_cache_predictions_gets_the_windows_a_slice_at_a_time(files) -> None:
+    folder, _ = files
+    dm = module(folder, window=3)
+    calls = []
+
+    def predict(rows):
+        calls.append(rows)
+        first = rows[0:2]  # a slice of rows' windows, as predict_dataset takes them
+        assert first.shape == (2, 3, 17, 2)
+        n = len(rows)
+        return {"initial": (torch.zeros(n, 17, 3), torch.ones(n, 17, 3))}
+
+    dm.cache_predictions(predict, splits=("train",), inputs="pose_2d_window")
+    train = dm.dataset("train")
+    assert len(calls) == 1 and len(calls[0]) == train.n  # the recorded rows only
+    torch.testing.assert_close(calls[0][0:train.n], train.__getitems__(list(range(train.n)))["pose_2d_window"])
+    assert train.tensors["initial"][train.n:].eq(1).all()  # mirrored rows: the second value
+    with pytest.raises(PoseDataError, match="set data.window"):
+        module(folder).cache_predictions(predict, splits=("train",), inputs="pose_2d_window")
+
+
+def test_synthetic_data_takes_windows(tmp_path) -> None:
+    from drpose.data.synthetic import SyntheticDataModule
+
+    dm = SyntheticDataModule(cache_dir=tmp_path, camera_file=packaged_h36m_cameras(), window=5, causal=True,
+                             train_clips=1, val_clips=1, test_clips=1)
+    rows = all_rows(dm, "test")
+    assert rows["pose_2d_window"].shape[1:] == (5, 17, 2)
+    torch.testing.assert_close(rows["pose_2d_window"][:, -1], rows["pose_2d"])  # causal: own frame last
+    assert rows["frame"].min() == 0 and (rows["view"] >= 0).all()
