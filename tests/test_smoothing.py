@@ -112,7 +112,8 @@ def test_choice_lowers_the_validation_error_and_is_json(tmp_path) -> None:
     stored = load_choice(path, "abc")
     other, other_truth, seq2, fr2 = noisy_clips(1)
     smoothed = apply_choice(other, seq2, fr2, stored)
-    assert smoothness_errors(smoothed, other_truth, seq2, fr2)["mpjpe"] < smoothness_errors(other, other_truth, seq2, fr2)["mpjpe"]
+    before = smoothness_errors(other, other_truth, seq2, fr2)["mpjpe"]
+    assert smoothness_errors(smoothed, other_truth, seq2, fr2)["mpjpe"] < before
     with pytest.raises(UserError, match="other weights"):
         load_choice(path, "def")
     with pytest.raises(UserError, match="criterion must be one of"):

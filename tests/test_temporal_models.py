@@ -71,7 +71,8 @@ def test_output_depends_on_exactly_the_receptive_field(causal) -> None:
     first, last = (own - 26, own) if causal else (own - 13, own + 13)
     with torch.no_grad():
         base = model(x)
-        for frame, changes in ((first, True), (last, True), (first - 1, False)) + (((last + 1, False),) if not causal else ()):
+        probes = [(first, True), (last, True), (first - 1, False)] + ([] if causal else [(last + 1, False)])
+        for frame, changes in probes:
             y = x.clone()
             y[:, frame] += 1.0
             assert (not torch.allclose(model(y), base)) == changes, frame

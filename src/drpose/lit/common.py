@@ -79,8 +79,9 @@ def predictor_input(predictor: nn.Module, batch: dict[str, torch.Tensor]) -> tor
     """What ``predictor`` reads of a batch: (B, T, 17, 2) for a temporal predictor, else (B, 17, 2)."""
     key = predictor_input_key(predictor)
     if key not in batch:
+        field = getattr(predictor, "receptive_field", "?")
         raise UserError(f"the predictor {type(predictor).__name__} reads windows of frames, but the batches have "
-                        f"none: set data.window (odd, >= its receptive field {getattr(predictor, 'receptive_field', '?')})")
+                        f"none: set data.window (odd, >= its receptive field {field})")
     return batch[key]
 
 

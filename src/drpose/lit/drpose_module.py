@@ -163,8 +163,9 @@ class DRPoseModule(L.LightningModule):
     # ---- stage 2 training -------------------------------------------------------------------------
     def cached_poses(self, pose_2d: torch.Tensor) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
         """What the DataModule caches per row (:meth:`drpose.data.datamodule.PoseDataModule.cache_predictions`):
-        for 2D poses x (N, 17, 2) (windows of them for a temporal predictor), each name's value for x and for its mirror flip(x): ``initial`` (flip TTA),
-        ``y_bar`` and ``y_bar_flipped`` (the conditioning of the normal and the mirrored pass). One predictor
+        for 2D poses x (N, 17, 2) (windows (N, T, 17, 2) for a temporal predictor), each name's value for x and
+        for its mirror flip(x): ``initial`` (flip TTA), ``y_bar`` and ``y_bar_flipped`` (the conditioning of
+        the normal and the mirrored pass). One predictor
         pass serves both: f(x) and f(flip x) of x are f(flip x') and f(x') of its mirror x' = flip x."""
         plain, mirrored = predict_dataset(self.predictor, pose_2d)  # (N, 17, 3) each
         of_x = (flip_mean(plain, mirrored), *conditioning(plain, mirrored, self.condition))
