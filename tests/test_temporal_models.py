@@ -138,3 +138,20 @@ def test_a_temporal_predictor_trains_and_evaluates_end_to_end(tmp_path) -> None:
     evaluated = evaluate(cfg)
     for key in ("initial/mpjpe", "p_agg/mpjpe", "j_agg/mpjpe"):
         assert evaluated[key] == pytest.approx(trained[key], abs=1e-9), key
+
+
+def test_cmu_temporal_recipe_is_the_cmu_recipe_with_a_window(tmp_path) -> None:
+    from conftest import compose
+    from omegaconf import OmegaConf
+
+    single = OmegaConf.to_container(compose("train", tmp_path / "a", ["experiment=cmu"]), resolve=True)
+    temporal = OmegaConf.to_container(compose("train", tmp_path / "b", ["experiment=cmu_temporal"]), resolve=True)
+    assert temporal["predictor"]["name"] == "tcn" and temporal["data"]["window"] == 27
+    assert temporal["predictor"]["causal"] is False and temporal["stages"]["predictor"]["loss"] == "mpjpe"
+    for part in ("refiner", "sampler", "diffusion", "optim", "calibration"):
+        assert temporal[part] == single[part], part
+    assert {k: v for k, v in temporal["data"].items() if k != "window"} == \
+        {k: v for k, v in single["data"].items() if k != "window"}
+    assert temporal["stages"]["refiner"] == single["stages"]["refiner"]
+    causal = compose("train", tmp_path / "c", ["experiment=cmu_temporal", "data.causal=true"])
+    assert causal.predictor.causal is True  # the predictor follows data.causal

@@ -1,0 +1,14 @@
+# @package _global_
+# The CMU benchmark recipe (experiment=cmu) with the temporal predictor (docs/temporal.md): everything as
+# experiment=cmu except predictor=tcn over a window of data.window frames (27: filter_widths [3, 3, 3]).
+#   python train.py experiment=cmu_temporal data.keypoints=detector
+#   python train.py experiment=cmu_temporal data.causal=true                   # no future frame
+#   python train.py experiment=cmu_temporal data.window=81 predictor.filter_widths=[3,3,3,3]
+# Not yet timed or tuned: the epochs are experiment=cmu's; choose any change on the validation person only.
+defaults:
+  - cmu
+  - override /predictor: tcn
+
+task_name: cmu_temporal
+data:
+  window: 27
