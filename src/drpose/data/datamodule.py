@@ -12,6 +12,7 @@ from torch.utils.data import DataLoader
 from drpose.data.augment_rows import AugmentConfig, RowAugmenter, augment_config
 from drpose.data.dataset import EpochShuffleSampler, PoseArrays, PoseDataset, collate_batch
 from drpose.data.validation import PoseDataError
+from drpose.data.windows import check_window
 
 SPLITS = ("train", "val", "test")
 
@@ -35,12 +36,16 @@ class PoseDataModule(L.LightningDataModule):
     every dataset; ``stride`` keeps every n-th frame of each clip and ``limit`` caps a split's rows
     (evenly spaced, so a limited test set still covers every clip). ``augment`` (the ``augment`` config group,
     :mod:`drpose.data.augment_rows`) replaces training rows by augmented copies; validation and test rows
-    are never augmented.
+    are never augmented. ``window`` > 1 (odd) gives every sample the 2D of that many consecutive frames
+    around it (``causal``: ending at it), for the DataModules whose ``supports_windows`` is true
+    (:mod:`drpose.data.windows`).
     """
 
     # What the plain metric names of an evaluation average (drpose.evaluation.evaluator.PLAIN_AVERAGES): per-category
     # means, averaged ("groups", action-wise), unless a dataset's literature averages over frames.
     plain_average = "groups"
+    # Whether ``load_split`` honours ``self.window`` / ``self.causal`` (clips of consecutive frames).
+    supports_windows = False
 
     def __init__(
         self,
@@ -56,9 +61,16 @@ class PoseDataModule(L.LightningDataModule):
         limit: int | None = None,
         seed: int = 1,
         augment: Mapping[str, Any] | None = None,
+        window: int = 1,
+        causal: bool = False,
     ) -> None:
         super().__init__()
         check_disjoint(train_subjects, val_subjects, test_subjects)
+        self.window, self.causal = check_window(window, causal)
+        if self.window > 1 and not self.supports_windows:
+            raise PoseDataError(f"data.window={self.window}: {type(self).__name__} has no clips of consecutive "
+                                "frames to take windows from; windows need data=cmu, h36m, synthetic or mocap "
+                                "(or data.window=1)")
         self.train_subjects = list(train_subjects)
         self.val_subjects = list(val_subjects)
         self.test_subjects = list(test_subjects)
@@ -71,6 +83,9 @@ class PoseDataModule(L.LightningDataModule):
         self.limit = limit
         self.seed = seed
         self.augment: AugmentConfig = augment_config(augment)
+        if self.augment.p > 0 and self.window > 1:
+            raise PoseDataError(f"augment.p={self.augment.p} with data.window={self.window}: the augmentation "
+                                "replaces one frame's 2D, not a window's; use augment=none with a window")
         self.datasets: dict[str, PoseDataset] = {}
 
     @abstractmethod
@@ -151,9 +166,10 @@ class PoseDataModule(L.LightningDataModule):
         """The dataset :meth:`evaluation_loader` serves for ``split``."""
         return self.dataset(split)
 
-    def cache_predictions(self, predict, splits: Sequence[str] = ("train", "val")) -> None:
+    def cache_predictions(self, predict, splits: Sequence[str] = ("train", "val"), inputs: str = "pose_2d") -> None:
         """Per-row caches of the frozen predictor in each configured split of ``splits``:
-        ``predict(pose_2d (N, 17, 2))`` gives, for each name, (its value for every recorded row, its value for
-        that row's mirrored copy) (:meth:`drpose.data.dataset.PoseDataset.cache_predictions`)."""
+        ``predict(pose_2d (N, 17, 2))`` (``inputs="pose_2d_window"``: the rows' windows (N, T, 17, 2), a slice
+        at a time) gives, for each name, (its value for every recorded row, its value for that row's mirrored
+        copy) (:meth:`drpose.data.dataset.PoseDataset.cache_predictions`)."""
         for split in [s for s in splits if self.has_split(s)]:
-            self.dataset(split).cache_predictions(predict)
+            self.dataset(split).cache_predictions(predict, inputs)
