@@ -123,8 +123,8 @@ def test_stage_one_trains_on_windows_and_caches_by_slices() -> None:
 def test_a_temporal_predictor_trains_and_evaluates_end_to_end(tmp_path) -> None:
     """TINY synthetic run with predictor=tcn: both stages train on windows, and eval.py of the checkpoint
     takes the window from the stored data config and gives the training run's numbers."""
-    from drpose.eval import evaluate
-    from drpose.train import train
+    from drpose.cli.eval import evaluate
+    from drpose.cli.train import train
 
     from conftest import TINY, compose
 
