@@ -13,7 +13,8 @@ import torch
 from matplotlib.figure import Figure
 
 from drpose.data.dataset import PoseArrays
-from drpose.data.videopose import load_videopose_files, videopose_arrays
+from drpose.data.videopose import videopose_arrays
+from drpose.data.videopose_files import load_videopose_files
 from drpose.diffusion.noise import _check_ids, row_noise
 from drpose.geometry.cameras import Camera, _qrot
 from drpose.geometry.skeleton import BONES

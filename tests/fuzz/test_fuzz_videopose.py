@@ -12,7 +12,8 @@ from hypothesis import example, given
 from hypothesis import strategies as st
 
 from drpose.data.validation import PoseDataError
-from drpose.data.videopose import load_videopose_files, videopose_arrays
+from drpose.data.videopose import videopose_arrays
+from drpose.data.videopose_files import load_videopose_files
 from drpose.geometry.calibration import load_cameras, packaged_h36m_cameras
 
 from fuzzing import assert_finite, check_contract, mutated, mutated_bytes
