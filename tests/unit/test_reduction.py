@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import pytest
 import torch
 
@@ -121,3 +123,31 @@ def test_shape_errors():
         oracle_best_pose(hyps, rand(2, 16, 3, seed=9))
     with pytest.raises(ValueError, match=r"aggregate_jpma: camera must have shape \(2, 9\) to match hyps"):
         aggregate_jpma(hyps, rand(2, 17, 2, seed=0), rand(2, 3, seed=1), rand(2, 8, seed=2))
+
+
+def test_evaluator_smoothness_keys_against_a_hand_computation():
+    """Two clips of 4 frames, one camera: the prediction is the truth plus a constant offset per clip, except
+    one frame of clip 0 moved by 3 mm on one joint. Velocity error terms (per joint, per frame pair) are then
+    3 mm on that joint for the two pairs around it; MPJVE (frame-wise) = 2 * 3 / (6 pairs * 17 joints)."""
+    from drpose.evaluation.evaluator import PoseEvaluator
+
+    n, j = 8, 17
+    target = torch.randn(n, j, 3, dtype=torch.float64, generator=torch.Generator().manual_seed(0)).float()
+    pred = target + 0.01  # a constant offset: no velocity error
+    pred[1, 5, 0] += 0.003  # 3 mm on joint 5 of frame 1 of clip 0
+    batch = {"pose_3d": target, "action": torch.zeros(n, dtype=torch.int64), "index": torch.arange(n),
+             "clip": torch.tensor([0] * 4 + [1] * 4), "view": torch.zeros(n, dtype=torch.int64),
+             "frame": torch.tensor([0, 1, 2, 3] * 2)}
+    ev = PoseEvaluator(["walk"], modes=())
+    ev.update(batch, pred, None)
+    flat, _ = ev.compute()
+    assert flat["initial/mpjve_framewise"] == pytest.approx(2 * 3.0 / (6 * j), abs=1e-4)  # float32 poses
+    # Acceleration x(t-1) - 2 x(t) + x(t+1): the triple centred on frame 1 sees -2 * 3 mm, the one starting at
+    # it 3 mm; 2 triples per clip, so (6 + 3) / (4 triples * 17 joints).
+    assert flat["initial/accel_error_framewise"] == pytest.approx((6.0 + 3.0) / (4 * j), abs=1e-4)
+    assert "smoothness_note" not in flat
+    gap = {**batch, "frame": torch.tensor([0, 1, 2, 4] * 2)}  # a missing frame: NaN and the reason
+    ev = PoseEvaluator(["walk"], modes=())
+    ev.update(gap, pred, None)
+    flat, _ = ev.compute()
+    assert math.isnan(flat["initial/mpjve"]) and "not consecutive" in flat["smoothness_note"]

@@ -6,6 +6,10 @@ evaluation protocol), ``oracle_p_best`` and ``oracle_j_best`` (best pose / best 
 ground truth: ORACLE numbers, not achievable without the ground truth). Plain names average as the
 dataset's literature does (:data:`PLAIN_AVERAGES`); ``_framewise`` names are the mean over all poses.
 Only the last sampling step is reported; ``per_step`` curves are labelled as such.
+Smoothness per reduction: ``<name>/mpjve`` (mean per-joint velocity error, mm/frame) and ``<name>/accel_error``
+(mm/frame^2), root-relative, differenced within each (clip, camera) only, action-wise and ``_framewise``; NaN
+with ``smoothness_note`` saying why when the split does not hold every frame of its clips
+(:class:`~drpose.metrics.temporal.TemporalErrorMetric`).
 """
 
 from __future__ import annotations
@@ -19,6 +23,7 @@ from torchmetrics import Metric
 from drpose.diffusion.reduction import aggregate_jpma, average, oracle_best_joint, oracle_best_pose
 from drpose.metrics.functional import mpjpe
 from drpose.metrics.pose_error import PCKMetric, PoseErrorMetric
+from drpose.metrics.temporal import TemporalErrorMetric
 from drpose.metrics.uncertainty import UncertaintyMetric
 
 INITIAL = "initial"
@@ -83,6 +88,9 @@ class PoseEvaluator(nn.Module):
         names = (INITIAL, *modes)
         g = len(self.action_names)
         self.errors = nn.ModuleDict({m: PoseErrorMetric(num_groups=g, group_names=self.action_names) for m in names})
+        # Smoothness (MPJVE, acceleration error) within each (clip, camera): NaN with a reason without every frame.
+        self.temporal = nn.ModuleDict({m: TemporalErrorMetric(num_groups=g, group_names=self.action_names)
+                                       for m in names})
         self.pck = nn.ModuleDict()
         if self.scene_names:
             s = len(self.scene_names)
@@ -113,8 +121,11 @@ class PoseEvaluator(nn.Module):
                 if flip_gap is None:
                     raise ValueError("PoseEvaluator.update: the uncertainty of H >= 2 hypotheses needs flip_gap")
                 self.uncertainty.update(hyps, preds[REPORTED], target, batch["index"], flip_gap)
+        order = [batch[k] for k in ("clip", "view", "frame")] if "frame" in batch else None
         for name, pred in preds.items():
             self.errors[name].update(pred, target, action)
+            if order is not None:
+                self.temporal[name].update(pred, target, action, *order)
             if self.scene_names:
                 self.pck[name].update(pred, target, batch["scene"])
         if steps is not None and self.curves:
@@ -144,6 +155,17 @@ class PoseEvaluator(nn.Module):
                 table[action]["n"] = int(row["n"])
                 table[action][f"{name}/mpjpe"] = float(row["mpjpe"])
                 table[action][f"{name}/p_mpjpe"] = float(row["p_mpjpe"])
+        for name, metric in self.temporal.items():
+            if not metric.update_called:
+                continue
+            res = metric.compute()
+            for key in ("mpjve", "accel_error"):
+                flat.update(self._plain(f"{name}/{key}", float(res[key]), float(res[f"{key}_framewise"])))
+            if res["reason"]:
+                flat["smoothness_note"] = f"mpjve and accel_error are NaN: {res['reason']}"
+            for action, row in res["per_group"].items():
+                table[action][f"{name}/mpjve"] = row["mpjve"]
+                table[action][f"{name}/accel_error"] = row["accel_error"]
         for name, metric in self.pck.items():
             res = metric.compute()
             flat[f"{name}/pck"], flat[f"{name}/auc"] = float(res["pck"]), float(res["auc"])
