@@ -55,3 +55,22 @@ def test_configure_threads_takes_auto_or_a_count(monkeypatch):
                 configure_threads(bad)
     finally:
         torch.set_num_threads(before)
+
+
+def test_retuner_follows_the_cores_other_processes_use():
+    """Hand-made samples of (machine busy s, own s): a neighbour busy on one of two cores, then gone."""
+    from drpose.threads import ThreadRetuner
+
+    clock = iter([0.0, 10.0, 12.0, 20.0]).__next__
+    samples = iter([(0.0, 0.0), (10.0 + 10.0, 10.0), (30.0, 20.0)]).__next__  # start, +10 s, +20 s
+    before = torch.get_num_threads()
+    try:
+        torch.set_num_threads(2)
+        retuner = ThreadRetuner(cores=2, every=5.0, clock=clock, sample=samples)
+        # 10 s later: the machine was busy 20 core-s, 10 of them ours: the neighbour kept one core busy.
+        assert retuner() == 1 and torch.get_num_threads() == 1
+        assert retuner() is None  # 2 s later: too soon to look again
+        # 10 s after the last look: 10 busy core-s, all ours: the neighbour is gone, the second core is back.
+        assert retuner() == 2 and torch.get_num_threads() == 2
+    finally:
+        torch.set_num_threads(before)

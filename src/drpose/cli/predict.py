@@ -51,6 +51,7 @@ from drpose.io import atomic_write_npz
 from drpose.lit.loading import load_drpose
 from drpose.locations import conf_dir
 from drpose.settings import SamplerSettings
+from drpose.threads import retune
 
 log = logging.getLogger("drpose")
 # Human3.6M's cameras have f ~ 1.15 x image width; the lifter was trained on that field of view.
@@ -130,6 +131,7 @@ def lift(module: Any, x: torch.Tensor, camera: torch.Tensor, weights: torch.Tens
     bar = tqdm(total=len(x), desc="lifting", unit="frame", disable=not cfg.progress)
     for s in range(0, len(x), cfg.batch_size):
         sl = slice(s, s + cfg.batch_size)
+        retune()  # threads=auto: the cores other processes left free (drpose.threads)
         start = time.perf_counter()
         initial, y_bar, y_bar_flipped, flip_gap = module.conditioning(x[sl])  # (B, 17, 3) metres each
         root = estimate_root(initial, x[sl], camera[sl], weights[sl])  # (B, 3)

@@ -7,6 +7,7 @@ what it returns, so the module holds no evaluation state and nothing is set on i
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 from typing import Any
 
@@ -15,6 +16,9 @@ import torch
 
 from drpose.evaluation.evaluator import PoseEvaluator
 from drpose.metrics.pose_error import distributed_padding_mask
+from drpose.threads import retune
+
+log = logging.getLogger("drpose")
 
 
 class PoseEvaluation(L.Callback):
@@ -51,6 +55,12 @@ class PoseEvaluation(L.Callback):
         if self.figures > 0:
             self.figure_rows = set(torch.linspace(0, self.dataset.n - 1, self.figures).round().long().tolist())
         self.figure_samples = []
+
+    def on_test_batch_start(self, trainer: L.Trainer, pl_module: L.LightningModule, batch: Any, batch_idx: int,
+                            dataloader_idx: int = 0) -> None:
+        changed = retune()  # threads=auto: the cores other processes left free (drpose.threads)
+        if changed is not None:
+            log.info("threads=auto: now %d torch threads (the cores other processes leave free)", changed)
 
     def on_test_batch_end(self, trainer: L.Trainer, pl_module: L.LightningModule, outputs: dict[str, Any],
                           batch: dict[str, torch.Tensor], batch_idx: int, dataloader_idx: int = 0) -> None:
