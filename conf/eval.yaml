@@ -27,3 +27,7 @@ eval:
   # eval.calibrate=fit and without a stored calibration; a stored one applies the spread it was fitted on.
   spread: hypotheses+flip
   figures: 4
+  # The smoothed baseline (docs/temporal.md): none | fit (eval.split=val: choose a Savitzky-Golay or One-Euro
+  # smoother on validation, stored as <ckpt>.smooth.json) | val (test: add smooth/<reduction>/* keys)
+  smooth: none
+  smooth_causal: false  # choose among causal smoothers only

@@ -32,6 +32,8 @@ focal_length: null    # [fx, fy]
 center: null          # [cx, cy]
 conf_threshold: 0.3   # joints below this confidence are filled from neighbouring frames
 max_missing_share: 0.5
+# none | val: also pose_3d_smoothed, the checkpoint's validation-chosen smoother (eval.smooth=fit; docs/temporal.md)
+smooth: none
 reduction: aggregate  # aggregate (JPMA with the estimated root) | average
 device: cpu
 batch_size: 256       # frames per model pass

@@ -83,6 +83,8 @@ class EvalSettings:
     spread: str = "hypotheses+flip"  # the sigma a fitted calibration scales
     figures: int = 0  # pose figures of evenly spaced rows
     select: str = "best"  # train.py: which epoch of each stage is kept (best | last)
+    smooth: str = "none"  # the smoothed baseline: none | fit (eval.split=val) | val (drpose.evaluation.smoothing_step)
+    smooth_causal: bool = False  # choose among causal smoothers only (One-Euro forward)
     sampler: SamplerSettings = SamplerSettings()
 
     @classmethod
@@ -92,6 +94,7 @@ class EvalSettings:
         _choice("eval", "split", out.split, SPLITS)
         _choice("eval", "calibrate", out.calibrate, CALIBRATE_MODES)
         _choice("eval", "select", out.select, ("best", "last"))
+        _choice("eval", "smooth", out.smooth, ("none", "fit", "val"))
         if out.calibrate == "fit" and out.split != "val":
             raise UserError(f"eval.calibrate=fit fits on the validation split only: add eval.split=val (got {out.split})")
         return out

@@ -8,15 +8,14 @@ import math
 
 import numpy as np
 import pytest
+import torch
 
 from drpose.errors import UserError
 from drpose.inference.smoothing import (
     SMOOTHERS,
     apply_choice,
     choose_smoother,
-    load_choice,
     one_euro,
-    save_choice,
     savitzky_golay,
     smooth_sequences,
     smoothness_errors,
@@ -108,13 +107,36 @@ def test_choice_lowers_the_validation_error_and_is_json(tmp_path) -> None:
     assert causal["method"] == "one_euro" and causal["causal"] is True
     assert {r["method"] for r in causal["tried"]} == {"one_euro"}
     # stored beside the checkpoint, tied to its weights, and applied to other (test) predictions
-    path = save_choice(tmp_path / "refiner.smooth.json", choice, weights_sha256="abc")
-    stored = load_choice(path, "abc")
+    from drpose.checkpoints.smooth_sidecar import read_smooth_choice, store_smooth_choice
+
+    weights = {"w": torch.ones(3)}
+    store_smooth_choice(tmp_path / "refiner.ckpt", weights, {**choice, "split": "val"})
+    stored = read_smooth_choice(tmp_path / "refiner.ckpt", weights)
     other, other_truth, seq2, fr2 = noisy_clips(1)
     smoothed = apply_choice(other, seq2, fr2, stored)
     before = smoothness_errors(other, other_truth, seq2, fr2)["mpjpe"]
     assert smoothness_errors(smoothed, other_truth, seq2, fr2)["mpjpe"] < before
-    with pytest.raises(UserError, match="other weights"):
-        load_choice(path, "def")
+    with pytest.raises(UserError, match="another version"):
+        read_smooth_choice(tmp_path / "refiner.ckpt", {"w": torch.zeros(3)})
+    with pytest.raises(ValueError, match="validation split only"):
+        store_smooth_choice(tmp_path / "refiner.ckpt", weights, {**choice, "split": "test"})
     with pytest.raises(UserError, match="criterion must be one of"):
         choose_smoother(pred, truth, sequence, frame, fps=50.0, criterion="p_mpjpe")
+
+
+def test_a_choice_at_another_frame_rate_keeps_its_time_scale():
+    from drpose.inference.smoothing import at_rate, smooth_runs
+
+    savgol = {"method": "savgol", "params": {"window": 21, "order": 2}, "fps": 50.0, "causal": False}
+    assert at_rate(savgol, 10.0)["params"] == {"window": 5, "order": 2}  # 21 frames at 50/s = 0.42 s ~ 5 at 10/s
+    assert at_rate({**savgol, "params": {"window": 5, "order": 3}}, 10.0)["params"]["window"] == 5  # > order
+    euro = {"method": "one_euro", "params": {"min_cutoff": 1.0, "beta": 0.5}, "fps": 50.0, "causal": True}
+    assert at_rate(euro, 10.0) == {**euro, "fps": 10.0}  # cutoffs in Hz carry over
+    # An invalid frame breaks the sequence: a constant-velocity run is kept by a Savitzky-Golay of order 2
+    # on each side, and the invalid frame itself is left as it is.
+    poses = np.arange(20, dtype=np.float64)[:, None, None] * np.ones((1, 17, 3))
+    poses[10] = 999.0
+    valid = np.ones(20, dtype=bool)
+    valid[10] = False
+    out = smooth_runs(poses, valid, {**savgol, "params": {"window": 5, "order": 2}})
+    np.testing.assert_allclose(out, poses, atol=1e-9)

@@ -36,6 +36,7 @@ from omegaconf import DictConfig
 import drpose.cli.hydra_config  # noqa: F401  (registers resolvers)
 from drpose.checkpoints.calibration import joint_uncertainty
 from drpose.checkpoints.files import resolve_checkpoint
+from drpose.checkpoints.smooth_sidecar import read_smooth_choice
 from drpose.checkpoints.stored import read_checkpoint
 from drpose.cli.user_errors import reports_override_errors, reports_user_errors
 from drpose.diffusion.reduction import aggregate_jpma, average
@@ -47,6 +48,7 @@ from drpose.inference.detector import Detections, detect, is_keypoint_file
 from drpose.inference.framing import FRAMINGS, Framing, person_framing, whole_images
 from drpose.inference.missing import fill_absent_frames
 from drpose.inference.root import estimate_root
+from drpose.inference.smoothing import at_rate, smooth_runs
 from drpose.io import atomic_write_npz
 from drpose.lit.loading import load_drpose
 from drpose.locations import conf_dir
@@ -157,7 +159,8 @@ def predict(cfg: DictConfig) -> tuple[dict[str, np.ndarray], dict[str, float]]:
     sampler = SamplerSettings.from_config(cfg.sampler)
     path = resolve_checkpoint(cfg.ckpt_path)  # a wrong path fails before the detector runs
     inp = read_inputs(cfg)
-    module, _ = load_drpose(read_checkpoint(path))
+    ckpt = read_checkpoint(path)
+    module, _ = load_drpose(ckpt)
     module = module.to(cfg.device)
     if inp.detections is not None:  # BlazePose places hidden joints too: only frames without a person are filled
         filled = fill_absent_frames(inp.xy, inp.conf, inp.detections.detected, threshold=cfg.conf_threshold,
@@ -200,6 +203,13 @@ def predict(cfg: DictConfig) -> tuple[dict[str, np.ndarray], dict[str, float]]:
         det = inp.detections
         out |= {"detected": det.detected, "damaged": det.damaged, "landmarks_33": det.landmarks.astype(np.float32),
                 "scores_33": det.visibility.astype(np.float32)}
+    if cfg.smooth == "val":  # the checkpoint's validation-chosen smoother (drpose.evaluation.smoothing_step)
+        rate = float(inp.fps) if np.isfinite(inp.fps) else float(cfg.fps)
+        choice = at_rate(read_smooth_choice(ckpt.path, ckpt.state_dict), rate)
+        out["pose_3d_smoothed"] = smooth_runs(out["pose_3d"], out["valid"], choice).astype(np.float32)
+        log.info("smoothed pose_3d with the stored %s %s at %.1f frames/s", choice["method"], choice["params"], rate)
+    elif cfg.smooth != "none":
+        raise UserError(f"smooth={cfg.smooth}: expected none or val (the smoother chosen with eval.smooth=fit)")
     return out, seconds
 
 

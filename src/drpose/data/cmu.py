@@ -22,6 +22,8 @@ class CMUDataModule(VideoPoseDataModule):
     3 clips and gives none). Never select or tune on the test subjects.
     """
 
+    fps = 50.0  # the benchmark's files are at 50 fps (their README)
+
     def __init__(
         self,
         root: str | Path,

@@ -44,6 +44,8 @@ class PoseDataModule(L.LightningDataModule):
     # What the plain metric names of an evaluation average (drpose.evaluation.evaluator.PLAIN_AVERAGES): per-category
     # means, averaged ("groups", action-wise), unless a dataset's literature averages over frames.
     plain_average = "groups"
+    # The frame rate of the split's clips (the smoothed baseline's One-Euro filter needs it); None: unknown.
+    fps: float | None = None
     # Whether ``load_split`` honours ``self.window`` / ``self.causal`` (clips of consecutive frames).
     supports_windows = False
 

@@ -25,6 +25,8 @@ class H36MDataModule(VideoPoseDataModule):
     as the paper does, and then there is no validation split.
     """
 
+    fps = 50.0  # VideoPose3D's Human3.6M files are at 50 fps
+
     def __init__(
         self,
         root: str | Path,

@@ -75,6 +75,7 @@ class SyntheticDataModule(VideoPoseDataModule):
                     )
                 self.clips_per_subject[str(subject)] = int(count)
         self.config = config_from_mapping(SyntheticConfig, generator, "data.generator")
+        self.fps = float(self.config.fps)
         self.noise_config = config_from_mapping(DetectorNoiseConfig, noise_config, "data.noise_config")
         self.motion_seed, self.noise_seed = int(motion_seed), int(noise_seed)
         self.source_camera_file = require_file(camera_file, "camera file (data.camera_file)").resolve()

@@ -16,6 +16,7 @@ from drpose.checkpoints.selection import read_selection
 from drpose.checkpoints.stored import StoredCheckpoint
 from drpose.errors import UserError
 from drpose.evaluation.provenance import provenance
+from drpose.evaluation.smoothing_step import check_smooth, smooth_results
 from drpose.evaluation.stopping_step import check_stop, stop_results
 from drpose.evaluation.test_pass import evaluation_pass
 from drpose.evaluation.uncertainty import uncertainty_report, write_uncertainty
@@ -41,6 +42,7 @@ def run_test(module: DRPoseModule, datamodule: L.LightningDataModule, ckpt: Stor
                         f"({type(datamodule).__name__} has val: {datamodule.has_split('val')})")
     refined = module.refiner is not None
     stop = check_stop(sampler.stop, split) if refined else "last"
+    check_smooth(settings.smooth, split)
     per_step = settings.per_step or stop != "last"  # the stop choice reads the curves
     loggers = build_loggers(cfg, run_dir, "test")
     evaluation, trainer = evaluation_pass(module, datamodule, cfg, run_dir, split,
@@ -66,6 +68,8 @@ def run_test(module: DRPoseModule, datamodule: L.LightningDataModule, ckpt: Stor
         "checkpoint": str(ckpt.path),
         **extra,
     }
+    results.update(smooth_results(settings.smooth, evaluation.evaluator, ckpt, datamodule.fps,
+                                  settings.smooth_causal, len(arrays), store=trainer.is_global_zero))
     if stop == "val":
         results["reported_step"] += "; val_stop/*: the step chosen on the validation split (sampler.stop=val)"
     if trainer.is_global_zero:

@@ -5,15 +5,13 @@ Every smoother has one signature, ``smoother(poses (F, J, C), fps, causal, **par
 the frames of one (clip, camera) sequence in time order; :data:`SMOOTHERS` names them.
 :func:`smooth_sequences` applies one to many sequences at once, never across two, and
 :func:`choose_smoother` picks a smoother and its parameters on validation predictions, returning the
-JSON-able choice that is stored beside a checkpoint as ``refiner.smooth.json`` (:func:`save_choice`).
+JSON-able choice that is stored beside a checkpoint as ``refiner.smooth.json`` (:mod:`drpose.checkpoints.smooth_sidecar`).
 """
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Callable, Mapping, Sequence
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -157,29 +155,32 @@ def choose_smoother(pred: np.ndarray, target: np.ndarray, sequence: np.ndarray, 
             "unsmoothed": smoothness_errors(np.asarray(pred, np.float64), target, sequence, frame), "tried": tried}
 
 
-def save_choice(path: str | Path, choice: Mapping[str, Any], weights_sha256: str) -> Path:
-    """Write a choice of :func:`choose_smoother` to ``path`` (``refiner.smooth.json``), tied to the weights."""
-    path = Path(path)
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps({**choice, "weights_sha256": weights_sha256}, indent=1))
-    tmp.replace(path)
-    return path
-
-
-def load_choice(path: str | Path, weights_sha256: str) -> dict[str, Any]:
-    """The choice stored at ``path``, refused unless it was chosen for these weights."""
-    path = Path(path)
-    if not path.is_file():
-        raise UserError(f"no smoothing choice at {path}: run the validation choice first (eval.smooth=fit)")
-    stored = json.loads(path.read_text())
-    if stored.get("weights_sha256") != weights_sha256:
-        raise UserError(f"{path} was chosen for other weights than its checkpoint's: choose it again")
-    if stored.get("method") not in SMOOTHERS:
-        raise UserError(f"{path}: unknown smoother {stored.get('method')!r}; available: {sorted(SMOOTHERS)}")
-    return stored
-
-
 def apply_choice(poses: np.ndarray, sequence: np.ndarray, frame: np.ndarray, choice: Mapping[str, Any]) -> np.ndarray:
     """Smooth poses (N, J, C) per sequence with a stored choice: (N, J, C)."""
     return smooth_sequences(poses, sequence, frame, choice["method"], choice["fps"], choice["causal"],
                             **choice["params"])
+
+
+def at_rate(choice: Mapping[str, Any], fps: float) -> dict[str, Any]:
+    """A stored choice for poses at another frame rate: One-Euro's cutoffs are in Hz and carry over as they
+    are; a Savitzky-Golay window keeps its length in seconds (rounded up to an odd number of frames longer
+    than its order)."""
+    out = {**choice, "fps": float(fps), "params": dict(choice["params"])}
+    if choice["method"] == "savgol":
+        order = int(choice["params"].get("order", 2))
+        frames = int(round(choice["params"]["window"] * fps / choice["fps"]))
+        odd = lambda n: n if n % 2 else n + 1  # noqa: E731
+        out["params"]["window"] = max(odd(frames), odd(order + 1))  # the shortest window of this order
+    return out
+
+
+def smooth_runs(poses: np.ndarray, valid: np.ndarray, choice: Mapping[str, Any]) -> np.ndarray:
+    """A stored choice on one sequence of frames (N, J, C) in which invalid frames (N,) break it into runs of
+    valid ones (each smoothed alone; a run of one frame stays as it is); invalid frames are left as they are."""
+    out = np.array(poses, dtype=np.float64)
+    valid = np.asarray(valid, dtype=bool)
+    run = np.cumsum(~valid)  # (N,) a new id after every invalid frame
+    keep = np.flatnonzero(valid)
+    if len(keep):
+        out[keep] = apply_choice(out[keep], run[keep], keep, choice)
+    return out

@@ -112,7 +112,7 @@ class TemporalErrorMetric(Metric):
         for name, t in (("group", group), ("clip", clip), ("view", view), ("frame", frame)):
             getattr(self, name).append(t[keep].to(torch.int64))
 
-    def _sorted_rows(self) -> dict[str, torch.Tensor]:
+    def sorted_rows(self) -> dict[str, torch.Tensor]:
         """The states gathered, one row per (clip, view, frame), sorted by clip, view, frame."""
         rows = {k: dim_zero_cat(getattr(self, k)) for k in ("pred", "target", "group", "clip", "view", "frame")}
         order = torch.arange(len(rows["frame"]), device=rows["frame"].device)
@@ -128,7 +128,7 @@ class TemporalErrorMetric(Metric):
         """Action-wise and frame-wise MPJVE and acceleration error (mm), or NaN with a reason."""
         if isinstance(self.frame, list) and not self.frame:
             raise RuntimeError(f"{type(self).__name__}.compute: no poses were counted")
-        rows = self._sorted_rows()
+        rows = self.sorted_rows()
         n = len(rows["frame"])  # distinct poses
         sequence = rows["clip"] * (int(rows["view"].max()) + 1) + rows["view"]  # (N,) one id per (clip, view)
         same = sequence[1:] == sequence[:-1]
