@@ -93,3 +93,12 @@ def plot_pose_grid(samples: list[dict[str, Any]], path: str | Path) -> Figure:
             axes[0].set_title(f"{sample['title']}\n{axes[0].get_title()}", fontsize=9)
     vis.save_figure(fig, path)
     return fig
+
+
+def exit_code(main, argv: list[str]) -> int:
+    """The exit code of an argparse command's ``main(argv)``: what it returns, or the code of its SystemExit
+    (a user mistake exits 2 through the commands' one error path, drpose.cli.user_errors)."""
+    try:
+        return int(main(argv) or 0)
+    except SystemExit as exit_:
+        return int(exit_.code or 0)

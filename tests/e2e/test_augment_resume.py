@@ -43,6 +43,7 @@ def augmented_reference(tmp_path_factory) -> dict[str, float]:
     return _metrics(tmp / "run")
 
 
+@pytest.mark.slow  # two trainings (~1 min): make test-slow; the resume of unaugmented runs is in make test (test_resume.py)
 def test_augmented_run_killed_in_stage_two_then_resumed_matches(tmp_path, augmented_reference):
     run = tmp_path / "run"
     killed = _run(tmp_path, run, *AUGMENT, *_signal_at("drpose", epoch=1, batch=2, signum="SIGKILL"))

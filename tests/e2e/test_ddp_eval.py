@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import subprocess
 import sys
@@ -28,5 +29,7 @@ def test_two_process_eval_matches_one(tmp_path):
     one, two = results["cpu"], results["ddp_sim"]
     assert one["n_samples"] == two["n_samples"] == 37
     for key, value in one.items():
-        if isinstance(value, float):
+        if isinstance(value, float) and math.isnan(value):  # smoothness of a data.limit subset: NaN in both
+            assert math.isnan(two[key]), key
+        elif isinstance(value, float):
             assert two[key] == pytest.approx(value, abs=1e-6), key

@@ -104,7 +104,7 @@ def test_eval_on_the_validation_split(tmp_path):
     with pytest.raises(UserError, match=r"eval.split=val: .*val_clip_every=2.* trained with \(val_clip_every=0"):
         evaluate(compose("eval", tmp_path / "e2", [*base, "eval.split=val", "data.val_clip_every=2"]))
     assert res["initial/mpjpe_framewise"] != pytest.approx(train_results["initial/mpjpe_framewise"], rel=1e-3)
-    with pytest.raises(ValueError, match="eval.split=train: expected test, or val"):
+    with pytest.raises(ValueError, match="eval.split=train: expected one of test, val"):
         evaluate(compose("eval", tmp_path / "e2", [*base, "eval.split=train"]))
 
 

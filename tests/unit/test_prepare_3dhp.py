@@ -12,6 +12,8 @@ from drpose.prepare import cli
 from drpose.prepare.mpi3dhp import read_annotations
 from drpose.protocols import MPI3DHP_SEQUENCES as SEQUENCES
 
+from helpers import exit_code
+
 h5py = pytest.importorskip("h5py")
 
 
@@ -99,5 +101,5 @@ def test_errors_name_file_dataset_and_shape(test_set, tmp_path: Path, capsys: py
     with pytest.raises(ValueError, match=r"not an HDF5 file \(the release's annot_data.mat is MATLAB v7.3"):
         read_annotations(tmp_path / "d" / "annot_data.mat")
     (root / "TS4" / "annot_data.mat").unlink()
-    assert cli.main(["3dhp", "--source", str(root), "--output", str(tmp_path / "out")]) == 2  # a user mistake
+    assert exit_code(cli.main, ["3dhp", "--source", str(root), "--output", str(tmp_path / "out")]) == 2  # a user mistake
     assert "missing TS4/annot_data.mat" in capsys.readouterr().err

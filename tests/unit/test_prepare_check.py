@@ -14,6 +14,8 @@ from drpose.prepare import cli
 from drpose.prepare.check import check_folder
 from drpose.protocols import CMU_SUBJECTS
 
+from helpers import exit_code
+
 cdfwrite = pytest.importorskip("cdflib.cdfwrite")
 
 REPO = Path(__file__).resolve().parents[2]
@@ -205,13 +207,13 @@ def test_shared_cmu_benchmark_is_usable() -> None:
 
 
 def test_unknown_folder_contents(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
-    assert cli.main(["check", str(tmp_path)]) == 2  # a user mistake
+    assert exit_code(cli.main, ["check", str(tmp_path)]) == 2  # a user mistake
     err = capsys.readouterr().err
     assert "cannot tell the dataset: none of data_3d_h36m.npz, data_test_3dhp.npz, data_3d_cmu.npz" in err
     code, out = _run(tmp_path, capsys, "--dataset", "cmu")
     assert code == 1 and "MISSING  data_3d_cmu.npz: file not found" in out
     assert "MISSING  no 2D file data_2d_cmu_<source>.npz" in out
-    assert cli.main(["check", str(tmp_path / "nowhere")]) == 2
+    assert exit_code(cli.main, ["check", str(tmp_path / "nowhere")]) == 2
     assert "folder not found" in capsys.readouterr().err
 
 

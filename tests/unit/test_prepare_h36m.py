@@ -11,6 +11,8 @@ import pytest
 from drpose.prepare import cli
 from drpose.prepare.h36m import CdfError, convert_3d, read_pose_cdf
 
+from helpers import exit_code
+
 cdfwrite = pytest.importorskip("cdflib.cdfwrite")
 
 # The 17 joints kept from the 32 (written out by hand from the removed list of docs/method.md#human36m-data).
@@ -102,7 +104,7 @@ def test_cli_writes_3d_and_projected_2d(source: Path, tmp_path: Path) -> None:
 
 
 def test_errors_name_file_and_expectation(source: Path, tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
-    assert cli.main(["h36m", "--source", str(source), "--output", str(tmp_path / "o")]) == 2  # a user mistake
+    assert exit_code(cli.main, ["h36m", "--source", str(source), "--output", str(tmp_path / "o")]) == 2  # a user mistake
     err = capsys.readouterr().err
     assert "no folder S5/MyPoseFeatures/D3_Positions" in err and "<Action>.cdf" in err
     assert not (tmp_path / "o" / "data_3d_h36m.npz").exists()
@@ -152,7 +154,7 @@ def test_declared_size_beyond_the_file_is_refused_before_cdflib_allocates(
     folder.mkdir(parents=True)
     (folder / "Walking.cdf").write_bytes(path.read_bytes())
     argv = ["h36m", "--source", str(tmp_path / "src"), "--output", str(tmp_path / "o"), "--subjects", "S1"]
-    assert cli.main(argv) == 2
+    assert exit_code(cli.main, argv) == 2
     errors = [line for line in capsys.readouterr().err.splitlines() if line.startswith("error:")]
     assert len(errors) == 1 and errors[0].startswith(f"error: {folder / 'Walking.cdf'}: variable 'Pose' declares "
                                                      "2,400,000 records")

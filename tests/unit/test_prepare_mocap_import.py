@@ -16,6 +16,8 @@ from drpose.prepare.asf_amc import AsfAmcError, read_amc, read_asf
 from drpose.prepare.bvh import BvhError, read_bvh
 from drpose.prepare.mocap_import import load_config, map_joints, parse_units, resample, slerp
 
+from helpers import exit_code
+
 REPO = Path(__file__).resolve().parents[2]
 SHARED = Path(os.environ.get("DRPOSE_SHARED", REPO.parent / "shared"))
 CMU = SHARED / "data" / "cmu"
@@ -363,7 +365,7 @@ def test_config_errors_are_specific(tmp_path: Path) -> None:
 
 def test_cli_rejects_amc_without_asf(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     (tmp_path / "x.amc").write_text("1\n")
-    assert cli.main(["mocap", str(tmp_path / "x.amc"), "--output", str(tmp_path / "o.npz")]) == 2  # a user mistake: exit code 2
+    assert exit_code(cli.main, ["mocap", str(tmp_path / "x.amc"), "--output", str(tmp_path / "o.npz")]) == 2  # a user mistake: exit code 2
     assert "expected .bvh files, or one .asf plus .amc files" in capsys.readouterr().err
     assert not (tmp_path / "o.npz").exists()
 

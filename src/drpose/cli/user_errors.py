@@ -1,6 +1,7 @@
 """The one error path of every command: a user mistake (:data:`drpose.errors.USER_ERRORS`) becomes one
 ``error:`` line on stderr and exit code 2, a diverged training run one line and exit code 3; a bug in drpose
-keeps its traceback. The Hydra commands (train, eval, predict, export) wear two decorators:
+keeps its traceback. In a sweep (``-m``) the error line is printed and the job is marked failed, so the other
+jobs run and keep their rows (:mod:`drpose.reporting.sweep_summary`). The Hydra commands (train, eval, predict, export) wear two decorators:
 
     @reports_override_errors("eval")   # above @hydra.main
     @hydra.main(...)
@@ -58,6 +59,16 @@ def _error(message: str, code: int) -> None:
     raise SystemExit(code)
 
 
+def _in_sweep() -> bool:
+    """Whether this task function runs as one job of a Hydra multirun."""
+    from hydra.core.hydra_config import HydraConfig
+
+    try:
+        return HydraConfig.get().mode.name == "MULTIRUN"
+    except ValueError:  # no Hydra run (a plain call of the function)
+        return False
+
+
 def reports_user_errors(func: F) -> F:
     """Run ``func``; a user mistake becomes one ``error:`` line and exit 2, a diverged run one line and exit 3.
     Given a Hydra config (the task function), it first gives stderr back, sets the threads and checks the
@@ -70,10 +81,11 @@ def reports_user_errors(func: F) -> F:
                 configure_threads(args[0].get("threads", "auto"))  # before any torch work
                 check_run_config(args[0])
             return func(*args, **kwargs)
-        except USER_ERRORS as err:
-            _error(one_line(err), USER_ERROR_EXIT)
-        except TrainingDiverged as err:
-            _error(one_line(err), DIVERGED_EXIT)
+        except (*USER_ERRORS, TrainingDiverged) as err:
+            if _in_sweep():  # a sweep job: Hydra marks it failed and runs the others (summary.csv)
+                print(f"error: {one_line(err)}", file=sys.stderr, flush=True)
+                raise
+            _error(one_line(err), DIVERGED_EXIT if isinstance(err, TrainingDiverged) else USER_ERROR_EXIT)
 
     return wrapper  # type: ignore[return-value]
 
