@@ -181,3 +181,30 @@ def test_every_dataset_shuffles_with_the_run_seed(tmp_path, option):
     assert "seed" not in yaml.safe_load((CONF / "data" / f"{option}.yaml").read_text())  # one source: _base
     for seed in (1, 7):
         assert compose("train", tmp_path, [f"data={option}", f"seed={seed}"]).data.seed == seed
+
+
+def test_a_run_folder_names_its_refiner_else_its_predictor(tmp_path):
+    from drpose.checkpoints.files import resolve_checkpoint
+
+    run = tmp_path / "run"
+    (run / "checkpoints" / "predictor").mkdir(parents=True)
+    with pytest.raises(FileNotFoundError, match="no checkpoints/refiner/refiner.ckpt or"):
+        resolve_checkpoint(run)
+    (run / "checkpoints" / "predictor" / "predictor.ckpt").write_bytes(b"x")
+    assert resolve_checkpoint(run).name == "predictor.ckpt"
+    (run / "checkpoints" / "refiner").mkdir()
+    (run / "checkpoints" / "refiner" / "refiner.ckpt").write_bytes(b"x")
+    assert resolve_checkpoint(run).name == "refiner.ckpt"
+    with pytest.raises(FileNotFoundError, match="no such checkpoint file"):
+        resolve_checkpoint(tmp_path / "nothing.ckpt")
+
+
+def test_a_stored_config_that_cannot_be_read_is_the_files_fault(tmp_path):
+    from drpose.checkpoints.stored import read_stored
+    from drpose.errors import UserError
+
+    raw = {"cfg": {"predictor": {"name": "mlp"}, "stages": "not a mapping"}, "state_dict": {}}
+    with pytest.raises(UserError, match="its stored config cannot be read"):
+        read_stored(raw, tmp_path / "odd.ckpt")
+    with pytest.raises(UserError, match="checkpoint kind 'other'"):
+        read_stored({**raw, "kind": "other"}, tmp_path / "odd.ckpt")

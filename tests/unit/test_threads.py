@@ -74,3 +74,15 @@ def test_retuner_follows_the_cores_other_processes_use():
         assert retuner() == 2 and torch.get_num_threads() == 2
     finally:
         torch.set_num_threads(before)
+
+
+def test_cpu_seconds_reads_proc_stat_and_says_none_without_it(tmp_path):
+    from drpose.threads import cpu_seconds
+
+    stat = tmp_path / "stat"
+    stat.write_text("cpu  100 0 50 1000 20 0 10 0 0 0\ncpu0 1 2 3\n")  # user nice system idle iowait irq softirq
+    import os
+
+    busy, own = cpu_seconds(stat)
+    assert busy == pytest.approx(160 / os.sysconf("SC_CLK_TCK")) and own >= 0.0  # all but idle and iowait
+    assert cpu_seconds(tmp_path / "absent") is None

@@ -98,7 +98,7 @@ def read_stored(raw: Any, path: Path) -> StoredCheckpoint:
         raise UserError(f"{path}: checkpoint kind {kind!r} is not one of {list(KINDS)}")
     try:
         upgraded = upgrade_config(cfg)
-    except (KeyError, TypeError, AttributeError) as err:
+    except (KeyError, TypeError, AttributeError, ValueError) as err:
         raise UserError(f"checkpoint {path}: its stored config cannot be read ({type(err).__name__}: {err})") from err
     return StoredCheckpoint(Path(path), raw, upgraded, kind)
 
