@@ -168,26 +168,37 @@ def test_predict_script_prints_one_line(tmp_path):
 
 def cli_error(tmp_path: Path, *argv: str | Path) -> str:
     """``python argv...`` in a subprocess: exit code 2, nothing on stdout, one ``error:`` line on stderr."""
-    proc = run_cli(tmp_path, [str(a) for a in argv])
-    assert proc.returncode == USER_ERROR_EXIT, proc.stderr[-3000:]
-    assert "Traceback" not in proc.stdout + proc.stderr and proc.stdout == "", proc.stdout + proc.stderr
-    return proc.stderr
+    return cli_errors(tmp_path, argv)[0]
+
+
+def cli_errors(tmp_path: Path, *argvs: tuple[str | Path, ...]) -> list[str]:
+    """:func:`cli_error` of several command lines, run side by side (each subprocess spends most of its time
+    importing torch, Lightning and Hydra), in order."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(max_workers=3) as pool:
+        procs = list(pool.map(lambda argv: run_cli(tmp_path, [str(a) for a in argv]), argvs))
+    for proc in procs:
+        assert proc.returncode == USER_ERROR_EXIT, proc.stderr[-3000:]
+        assert "Traceback" not in proc.stdout + proc.stderr and proc.stdout == "", proc.stdout + proc.stderr
+    return [proc.stderr for proc in procs]
 
 
 def test_train_config_mistakes_print_one_line(tmp_path):
     run = f"hydra.run.dir={tmp_path / 'run'}"
     nodata = tmp_path / "nodata"
-    one_error_line(cli_error(tmp_path, REPO / "train.py", "data=cmu", f"data.root={nodata}", run),
-                   f"data.root={nodata} does not exist")
     (tmp_path / "empty").mkdir()  # a folder without the dataset's files: the first missing one is named
-    one_error_line(cli_error(tmp_path, REPO / "train.py", "data=cmu", f"data.root={tmp_path / 'empty'}", run),
-                   "data.file_3d", str(tmp_path / "empty" / "data_3d_cmu.npz"))
+    train = REPO / "train.py"
+    errors = cli_errors(tmp_path, (train, "data=cmu", f"data.root={nodata}", run),
+                        (train, "data=cmu", f"data.root={tmp_path / 'empty'}", run),
+                        (train, "data=cmu", "data.roots=/x", run), (train, "data=cmuu", run),
+                        (train, "calibration.spread=hyps", run))
+    one_error_line(errors[0], f"data.root={nodata} does not exist")
+    one_error_line(errors[1], "data.file_3d", str(tmp_path / "empty" / "data_3d_cmu.npz"))
     # a key that is not in the config: Hydra's own error (several lines, exit 1) becomes one line with the keys
-    one_error_line(cli_error(tmp_path, REPO / "train.py", "data=cmu", "data.roots=/x", run),
-                   "data.roots is not an option of data", " root, ", "skip_actions", "+data.roots=")
-    one_error_line(cli_error(tmp_path, REPO / "train.py", "data=cmuu", run), "data/cmuu", "cmu", "synthetic")
-    one_error_line(cli_error(tmp_path, REPO / "train.py", "calibration.spread=hyps", run),
-                   "calibration.spread=hyps", "'hypotheses'")
+    one_error_line(errors[2], "data.roots is not an option of data", " root, ", "skip_actions", "+data.roots=")
+    one_error_line(errors[3], "data/cmuu", "cmu", "synthetic")
+    one_error_line(errors[4], "calibration.spread=hyps", "'hypotheses'")
 
 
 def test_eval_config_mistakes_print_one_line(tmp_path, tiny_refiner_ckpt):
@@ -195,26 +206,56 @@ def test_eval_config_mistakes_print_one_line(tmp_path, tiny_refiner_ckpt):
     ckpt = f"ckpt_path={tiny_refiner_ckpt}"
     # data.* keys eval.py knows (data=from_ckpt) are listed; one of the checkpoint's dataset's other options
     # needs a "+", and an unknown one is named with that dataset's options
-    one_error_line(cli_error(tmp_path, REPO / "eval.py", ckpt, "data.bogus_key=1", run),
-                   "data.bogus_key is not an option of data", "test_subjects", "+data.bogus_key=")
-    one_error_line(cli_error(tmp_path, REPO / "eval.py", ckpt, "+data.bogus_key=1", run),
-                   "data.bogus_key is not an option of the checkpoint's dataset",
-                   "drpose.data.synthetic.SyntheticDataModule", "motion_seed")
     nodata = tmp_path / "nodata"
-    one_error_line(cli_error(tmp_path, REPO / "eval.py", ckpt, "data=cmu", f"data.root={nodata}", run),
-                   f"data.root={nodata} does not exist")
-    one_error_line(cli_error(tmp_path, REPO / "eval.py", ckpt, "eval.spread=flip", run),
-                   "eval.spread=flip", "hypotheses+flip")
+    ev = REPO / "eval.py"
+    errors = cli_errors(tmp_path, (ev, ckpt, "data.bogus_key=1", run), (ev, ckpt, "+data.bogus_key=1", run),
+                        (ev, ckpt, "data=cmu", f"data.root={nodata}", run), (ev, ckpt, "eval.spread=flip", run))
+    one_error_line(errors[0], "data.bogus_key is not an option of data", "test_subjects", "+data.bogus_key=")
+    one_error_line(errors[1], "data.bogus_key is not an option of the checkpoint's dataset",
+                   "drpose.data.synthetic.SyntheticDataModule", "motion_seed")
+    one_error_line(errors[2], f"data.root={nodata} does not exist")
+    one_error_line(errors[3], "eval.spread=flip", "hypotheses+flip")
 
 
 def test_prepare_mistakes_print_one_line(tmp_path):
     absent = tmp_path / "absent"
-    one_error_line(cli_error(tmp_path, "-m", "drpose.prepare.cli", "check", absent), str(absent))
-    one_error_line(cli_error(tmp_path, "-m", "drpose.prepare.cli", "mocap", tmp_path / "walk.bvh", "--output",
-                             tmp_path / "out.npz"), str(tmp_path / "walk.bvh"))
-    one_error_line(cli_error(tmp_path, "-m", "drpose.prepare.cli", "3dhp", "--source", absent, "--output",
-                             tmp_path / "out"), str(absent))
+    prep = ("-m", "drpose.prepare.cli")
+    errors = cli_errors(tmp_path, (*prep, "check", absent), (*prep, "mocap", tmp_path / "walk.bvh", "--output",
+                                                              tmp_path / "out.npz"),
+                        (*prep, "3dhp", "--source", absent, "--output", tmp_path / "out"), (*prep, "bogus"), prep,
+                        (*prep, "mocap"))
+    one_error_line(errors[0], str(absent))
+    one_error_line(errors[1], str(tmp_path / "walk.bvh"))
+    one_error_line(errors[2], str(absent))
     # argparse's own mistakes (two lines: usage + error) are one line too, pointing to --help
-    one_error_line(cli_error(tmp_path, "-m", "drpose.prepare.cli", "bogus"), "invalid choice: 'bogus'", "--help")
-    one_error_line(cli_error(tmp_path, "-m", "drpose.prepare.cli"), "required: command")
-    one_error_line(cli_error(tmp_path, "-m", "drpose.prepare.cli", "mocap"), "drpose-prepare mocap", "required")
+    one_error_line(errors[3], "invalid choice: 'bogus'", "--help")
+    one_error_line(errors[4], "required: command")
+    one_error_line(errors[5], "drpose-prepare mocap", "required")
+
+
+def test_every_documented_command_answers_help(tmp_path):
+    """What a user types (README, Makefile, scripts/): every command and module entry point runs its --help
+    (Hydra's for the Hydra commands) with exit code 0, and the sweep callback's _target_ is importable."""
+    import importlib
+    from concurrent.futures import ThreadPoolExecutor
+
+    import yaml
+
+    bin_dir = Path(sys.executable).parent
+    commands = [[sys.executable, str(REPO / f"{name}.py"), "--help"] for name in ("train", "eval", "predict")]
+    commands += [[str(bin_dir / f"drpose-{name}"), "--help"] for name in ("train", "eval", "predict", "prepare",
+                                                                         "export", "bvh")]
+    commands += [[sys.executable, "-m", module, "--help"] for module in
+                 ("drpose.bench", "drpose.reporting.sweep_tables", "drpose.reporting.cmu_tables", "drpose.prepare.cli")]
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+
+    def run(cmd):
+        return subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
+
+    with ThreadPoolExecutor(max_workers=3) as pool:
+        procs = list(pool.map(run, commands))
+    for cmd, proc in zip(commands, procs):
+        assert proc.returncode == 0 and proc.stdout.strip(), (cmd, proc.stderr[-2000:])
+    target = yaml.safe_load((REPO / "conf" / "hydra" / "default.yaml").read_text())["callbacks"]["sweep_summary"]
+    module, _, name = target["_target_"].rpartition(".")
+    assert isinstance(getattr(importlib.import_module(module), name), type)

@@ -10,13 +10,11 @@ import sys
 
 import pytest
 
-from conftest import REPO, TINY, compose
+from conftest import REPO
 
 
-def test_two_process_eval_matches_one(tmp_path):
-    from drpose.cli.train import train
-
-    ckpt = train(compose("train", tmp_path / "t", [*TINY, "predictor=mlp", "refiner=sgct"]))["checkpoint"]
+def test_two_process_eval_matches_one(tmp_path, tiny_run):
+    ckpt = tiny_run / "checkpoints" / "refiner" / "refiner.ckpt"
     results = {}
     for trainer in ("cpu", "ddp_sim"):
         run = tmp_path / trainer

@@ -28,8 +28,12 @@ SHALLOW = {"dcgct": ["predictor.depth=1"], "htnet": ["predictor.depth=1"], "mlp"
            "sgct_prm": ["refiner.num_layers=2"], "sgct": ["refiner.num_layers=2"], "none": []}
 
 
-@pytest.mark.parametrize("refiner", REFINERS)
-@pytest.mark.parametrize("predictor", PREDICTORS)
+# Each predictor and each refiner once in make test; the other six pairs in make test-slow.
+DIAGONAL = {("dcgct", "sgct_prm"), ("htnet", "sgct"), ("mlp", "none")}
+PAIRS = [pytest.param(p, r, marks=() if (p, r) in DIAGONAL else pytest.mark.slow) for p in PREDICTORS for r in REFINERS]
+
+
+@pytest.mark.parametrize(("predictor", "refiner"), PAIRS)
 def test_train_every_pair(tmp_path, predictor, refiner):
     results, cfg = _train(tmp_path, f"predictor={predictor}", f"refiner={refiner}", *SHALLOW[predictor], *SHALLOW[refiner])
     run = tmp_path / "train_run"

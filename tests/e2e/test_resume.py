@@ -52,7 +52,8 @@ def test_same_seed_gives_identical_metrics(tmp_path, reference):
     assert _metrics(tmp_path / "run") == reference
 
 
-@pytest.mark.parametrize("kind", ["predictor", "drpose"])
+# Killed in stage 2 in make test (it resumes a finished stage 1 too); killed in stage 1 in make test-slow.
+@pytest.mark.parametrize("kind", [pytest.param("predictor", marks=pytest.mark.slow), "drpose"])
 def test_sigkill_mid_epoch_then_resume_matches(tmp_path, reference, kind):
     run = tmp_path / "run"
     killed = _run(tmp_path, run, *_signal_at(kind, epoch=1, batch=2, signum="SIGKILL"))
@@ -66,7 +67,7 @@ def test_sigkill_mid_epoch_then_resume_matches(tmp_path, reference, kind):
     assert _metrics(run) == reference
 
 
-@pytest.mark.parametrize("signum", ["SIGINT", "SIGTERM"])
+@pytest.mark.parametrize("signum", [pytest.param("SIGINT", marks=pytest.mark.slow), "SIGTERM"])
 def test_sigint_sigterm_save_last_checkpoint(tmp_path, signum):
     run = tmp_path / "run"
     proc = _run(tmp_path, run, *_signal_at("drpose", epoch=1, batch=2, signum=signum))

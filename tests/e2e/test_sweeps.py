@@ -9,16 +9,13 @@ import sys
 
 import pytest
 
-from conftest import REPO, TINY, compose
+from conftest import REPO
 
 
-@pytest.fixture(scope="module")
-def tiny_checkpoint(tmp_path_factory) -> str:
-    from drpose.cli.train import train
-
-    tmp = tmp_path_factory.mktemp("sweep_ckpt")
-    results = train(compose("train", tmp, [*TINY, "predictor=mlp", "refiner=sgct"]))
-    return results["checkpoint"]
+@pytest.fixture
+def tiny_checkpoint(tiny_run) -> str:
+    """The session's tiny run, copied for this test (a sweep writes nothing beside it, but stays apart)."""
+    return str(tiny_run / "checkpoints" / "refiner" / "refiner.ckpt")
 
 
 def _sweep(tmp_path, ckpt: str, *grid: str) -> tuple[subprocess.CompletedProcess, list[dict[str, str]]]:

@@ -125,13 +125,15 @@ def test_no_import_cycles() -> None:
 
 # The orchestration layer (docs/architecture.md#layout): each home may import only what lies below it.
 # The modules that are commands (they may import drpose.cli): cli/ itself and the argparse/Hydra mains.
-COMMANDS = ("drpose.cli", "drpose.prepare.cli", "drpose.export.cli", "drpose.bench", "drpose.animation.cli")
+COMMANDS = ("drpose.cli", "drpose.prepare.cli", "drpose.export.cli", "drpose.bench", "drpose.animation.cli",
+            "drpose.reporting.sweep_tables", "drpose.reporting.cmu_tables")
 FORBIDDEN = {
     "checkpoints": ("drpose.lit", "drpose.evaluation", "drpose.cli", "drpose.reporting", "drpose.vis", "drpose.data"),
     "lit": ("drpose.evaluation", "drpose.cli", "drpose.reporting"),
     "evaluation": ("drpose.cli", "drpose.reporting"),
-    "reporting": ("drpose.lit", "drpose.evaluation", "drpose.cli", "drpose.data", "drpose.models", "drpose.diffusion",
-                  "drpose.checkpoints"),
+    # the two table modules are `python -m` commands: the commands' error path (drpose.cli.user_errors) only
+    "reporting": ("drpose.lit", "drpose.evaluation", "drpose.cli.train", "drpose.cli.eval", "drpose.cli.predict",
+                  "drpose.data", "drpose.models", "drpose.diffusion", "drpose.checkpoints"),
     "vis": ("drpose.lit", "drpose.evaluation", "drpose.cli", "drpose.checkpoints", "drpose.reporting"),
     "metrics": ("drpose.lit", "drpose.evaluation", "drpose.cli", "drpose.checkpoints", "drpose.data", "drpose.models",
                 "drpose.diffusion", "drpose.inference"),

@@ -31,6 +31,7 @@ from omegaconf import DictConfig
 
 from drpose.cli.config_checks import check_overrides, check_run_config
 from drpose.errors import DIVERGED_EXIT, USER_ERROR_EXIT, USER_ERRORS, TrainingDiverged, UserError, one_line
+from drpose.lit.trainer import is_multirun
 from drpose.threads import configure_threads
 
 F = TypeVar("F", bound=Callable[..., Any])
@@ -59,16 +60,6 @@ def _error(message: str, code: int) -> None:
     raise SystemExit(code)
 
 
-def _in_sweep() -> bool:
-    """Whether this task function runs as one job of a Hydra multirun."""
-    from hydra.core.hydra_config import HydraConfig
-
-    try:
-        return HydraConfig.get().mode.name == "MULTIRUN"
-    except ValueError:  # no Hydra run (a plain call of the function)
-        return False
-
-
 def reports_user_errors(func: F) -> F:
     """Run ``func``; a user mistake becomes one ``error:`` line and exit 2, a diverged run one line and exit 3.
     Given a Hydra config (the task function), it first gives stderr back, sets the threads and checks the
@@ -82,7 +73,7 @@ def reports_user_errors(func: F) -> F:
                 check_run_config(args[0])
             return func(*args, **kwargs)
         except (*USER_ERRORS, TrainingDiverged) as err:
-            if _in_sweep():  # a sweep job: Hydra marks it failed and runs the others (summary.csv)
+            if is_multirun():  # a sweep job: Hydra marks it failed and runs the others (summary.csv)
                 print(f"error: {one_line(err)}", file=sys.stderr, flush=True)
                 raise
             _error(one_line(err), DIVERGED_EXIT if isinstance(err, TrainingDiverged) else USER_ERROR_EXIT)

@@ -15,10 +15,12 @@ from drpose.checkpoints.files import AtomicCheckpointIO
 
 
 def is_multirun() -> bool:
+    """Whether this runs as one job of a Hydra multirun (``-m``)."""
     try:
-        return HydraConfig.get().mode.name == "MULTIRUN"
-    except ValueError:
+        mode = HydraConfig.get().mode
+    except ValueError:  # no Hydra run (a plain call)
         return False
+    return mode is not None and mode.name == "MULTIRUN"
 
 
 def build_loggers(cfg: DictConfig, run_dir: Path, stage: str) -> list[Any]:

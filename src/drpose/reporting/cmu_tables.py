@@ -20,6 +20,7 @@ import re
 import statistics
 from pathlib import Path
 
+from drpose.cli.user_errors import OneLineArgumentParser, reports_user_errors
 from drpose.reduction_names import REDUCTION_NAMES
 from drpose.reporting.sweep_tables import table4, table5
 
@@ -224,8 +225,9 @@ def stage_times(run_dir: Path, total: float) -> str:
     return "".join(f"{k},{v}\n" for k, v in rows)
 
 
+@reports_user_errors  # a missing folder or file: one error line, exit 2 (the commands' one error path)
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m drpose.reporting.cmu_tables", description=__doc__,
+    parser = OneLineArgumentParser(prog="python -m drpose.reporting.cmu_tables", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("folder", nargs="?", help="results folder (tables)")
     parser.add_argument("--manifest", type=Path, default=None, help="file list (default <folder>/manifest.txt)")

@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-import argparse
 import csv
 from pathlib import Path
 
+from drpose.cli.user_errors import OneLineArgumentParser, reports_user_errors
 from drpose.reduction_names import REDUCTION_NAMES
 
 
@@ -60,8 +60,9 @@ def table4(rows: list[dict[str, str]]) -> str:
     return "\n".join(lines) + "\n\nmm, action-wise mean; refiner=none rows show the predictor alone.\n"
 
 
+@reports_user_errors  # a missing folder or file: one error line, exit 2 (the commands' one error path)
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m drpose.reporting.sweep_tables", description=__doc__)
+    parser = OneLineArgumentParser(prog="python -m drpose.reporting.sweep_tables", description=__doc__)
     parser.add_argument("table", choices=["table4", "table5"])
     parser.add_argument("sweep_dir")
     parser.add_argument("--metric", default="mpjpe", help="table5 metric: mpjpe or p_mpjpe")
