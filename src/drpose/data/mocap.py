@@ -24,7 +24,7 @@ import numpy as np
 from drpose.data import detector_noise, pose_file
 from drpose.data.detector_noise import DetectorNoiseConfig, apply_detector_noise
 from drpose.data.pose_file import write_camera_file, write_pose_file
-from drpose.data.validation import (  # noqa: F401  (config_from_mapping: re-exported for synthetic)
+from drpose.data.validation import (
     PoseDataError,
     check_pose_array,
     config_from_mapping,

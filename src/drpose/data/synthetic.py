@@ -20,10 +20,10 @@ from drpose.data import mocap as mocap_module
 from drpose.data import synthetic_body, synthetic_motions
 from drpose.data.datamodule import check_disjoint
 from drpose.data.detector_noise import DetectorNoiseConfig
-from drpose.data.mocap import DERIVING_MODULES, config_from_mapping, write_2d_files
+from drpose.data.mocap import DERIVING_MODULES, write_2d_files
 from drpose.data.pose_file import write_pose_file
 from drpose.data.synthetic_motions import SyntheticConfig, generate_synthetic
-from drpose.data.validation import PoseDataError, require_file, require_known
+from drpose.data.validation import PoseDataError, config_from_mapping, require_file, require_known
 from drpose.data.videopose import VideoPoseDataModule
 from drpose.geometry.calibration import load_cameras
 from drpose.io import code_digest, digest, file_digest
