@@ -161,6 +161,9 @@ def predict(cfg: DictConfig) -> tuple[dict[str, np.ndarray], dict[str, float]]:
     inp = read_inputs(cfg)
     ckpt = read_checkpoint(path)
     module, _ = load_drpose(ckpt)
+    if getattr(module.predictor, "temporal", False):
+        raise UserError(f"ckpt_path={path}: a temporal predictor ({ckpt.cfg['predictor']['name']}); predict.py lifts "
+                        "single frames so far (docs/temporal.md, 'Not yet wired'): use a single-frame checkpoint")
     module = module.to(cfg.device)
     if inp.detections is not None:  # BlazePose places hidden joints too: only frames without a person are filled
         filled = fill_absent_frames(inp.xy, inp.conf, inp.detections.detected, threshold=cfg.conf_threshold,
