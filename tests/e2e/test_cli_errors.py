@@ -243,10 +243,10 @@ def test_every_documented_command_answers_help(tmp_path):
 
     bin_dir = Path(sys.executable).parent
     commands = [[sys.executable, str(REPO / f"{name}.py"), "--help"] for name in ("train", "eval", "predict")]
-    commands += [[str(bin_dir / f"drpose-{name}"), "--help"] for name in ("train", "eval", "predict", "prepare",
-                                                                         "export", "bvh")]
+    # drpose-train, -eval, -predict are the same mains as the three scripts (pyproject.toml): one of them here
+    commands += [[str(bin_dir / f"drpose-{name}"), "--help"] for name in ("eval", "prepare", "export", "bvh")]
     commands += [[sys.executable, "-m", module, "--help"] for module in
-                 ("drpose.bench", "drpose.reporting.sweep_tables", "drpose.reporting.cmu_tables", "drpose.prepare.cli")]
+                 ("drpose.bench", "drpose.reporting.sweep_tables", "drpose.reporting.cmu_tables")]
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
 
     def run(cmd):
