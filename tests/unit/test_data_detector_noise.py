@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from drpose.data.detector_noise import SWAP_LIMBS, DetectorNoiseConfig, apply_detector_noise
+from drpose.data.detector_noise import SWAP_LIMBS, DetectorNoiseConfig, apply_detector_noise, one_frame_noise
 
 CAMS, FRAMES = 4, 10_000
 
@@ -142,3 +142,50 @@ def test_bad_inputs_have_clear_messages() -> None:
         DetectorNoiseConfig(p_outlier=1.5)
     with pytest.raises(ValueError, match=r"limb_swap_frames: .* found \(5, 2\)"):
         DetectorNoiseConfig(limb_swap_frames=(5, 2))
+
+
+def _swap_probability(p_start: float, lo: int, hi: int) -> float:
+    """P(one given limb pair is swapped at a frame of a stationary sequence), derived by hand: a swap that
+    starts d frames before (probability p_start, this pair with 1/len(SWAP_LIMBS)) covers the frame when its
+    length, uniform in [lo, hi], exceeds d."""
+    n = hi - lo + 1
+    longer = [sum(1 for length in range(lo, hi + 1) if length > d) / n for d in range(hi)]
+    return 1.0 - float(np.prod([1.0 - p_start / len(SWAP_LIMBS) * q for q in longer]))
+
+
+def _swapped(out: np.ndarray, clean: np.ndarray, limb: int) -> np.ndarray:
+    # A swapped pair puts the left joint's exact position at the right label (errors are small by comparison).
+    right, left = SWAP_LIMBS[limb]
+    return np.abs(out[..., right[0], 0] - clean[..., left[0], 0]) < 40.0
+
+
+def test_one_frame_noise_has_the_stationary_law_of_one_frame() -> None:
+    cfg = DetectorNoiseConfig(p_limb_swap_start=0.05, p_outlier=0.0)
+    k = 40_000
+    clean = _clean(1, k)[0]  # (k, 17, 2)
+    out = one_frame_noise(clean, cfg, [np.random.default_rng([9, i]) for i in range(k)])
+    expected = _swap_probability(0.05, *cfg.limb_swap_frames)  # about 0.17
+    for limb in range(len(SWAP_LIMBS)):
+        rate = _swapped(out, clean, limb).mean()
+        assert abs(rate - expected) < 4 * np.sqrt(expected * (1 - expected) / k), (limb, rate, expected)
+    # The sequence model's last frame agrees with the same hand-derived rate.
+    seq = apply_detector_noise(_clean(1, 13 * 3000).reshape(3000, 13, 17, 2), cfg, 2)[:, -1]  # (3000, 17, 2)
+    seq_rate = _swapped(seq, clean[:3000], 0).mean()
+    assert abs(seq_rate - expected) < 4 * np.sqrt(expected * (1 - expected) / 3000), (seq_rate, expected)
+    # Unswapped joints: the per-joint sigma of every frame (the AR(1) process's stationary law).
+    plain = one_frame_noise(clean, DetectorNoiseConfig(p_limb_swap_start=0.0, p_outlier=0.0),
+                            [np.random.default_rng([9, i]) for i in range(k)]) - clean
+    np.testing.assert_allclose(plain.std(axis=(0, 2)), DetectorNoiseConfig().sigma_px, rtol=0.03)
+
+
+def test_one_frame_noise_outlier_rate_and_rows_independent_of_the_batch() -> None:
+    cfg = DetectorNoiseConfig(p_limb_swap_start=0.0, p_outlier=0.1, sigma_outlier_px=200.0)
+    k = 20_000
+    clean = _clean(1, k)[0]
+    err = one_frame_noise(clean, cfg, [np.random.default_rng([3, i]) for i in range(k)]) - clean
+    gross = np.abs(err).max(axis=-1) > 60.0  # (k, 17): beyond 7 sigma of the plain error
+    # P(|outlier offset| max axis > 60 px) for std 200 per axis is 1 - (P(|N(0,1)| < 0.3))^2 ~ 0.94.
+    assert abs(gross.mean() - 0.1 * 0.94) < 0.006, gross.mean()
+    # Row i depends on its own generator only: the same rows drawn in another batch come out alike.
+    again = one_frame_noise(clean[5:8], cfg, [np.random.default_rng([3, i]) for i in range(5, 8)]) - clean[5:8]
+    np.testing.assert_array_equal(again, err[5:8])

@@ -27,7 +27,7 @@ import torch
 
 from drpose.data import augment as T
 from drpose.data.dataset import PoseArrays
-from drpose.data.detector_noise import DetectorNoiseConfig, apply_detector_noise
+from drpose.data.detector_noise import DetectorNoiseConfig, one_frame_noise
 from drpose.data.validation import PoseDataError, config_from_mapping
 from drpose.geometry.cameras import project_to_2d, world_to_camera
 from drpose.geometry.skeleton import NUM_JOINTS, flip_pose
@@ -139,10 +139,6 @@ class RowAugmenter:
     """``PoseDataset.row_transform`` of a training split: (batch, dataset rows, epoch) -> the batch with each
     row replaced by an augmented copy with probability ``cfg.p`` and ``augmented`` (B,) marking them."""
 
-    # Frames of the error sequence whose last frame a row gets: longer than the longest limb swap, so that
-    # frame follows the model's stationary law exactly (every swap that can cover it may start in the sequence).
-    ERROR_FRAMES = 13
-
     def __init__(self, arrays: PoseArrays, cfg: AugmentConfig, seed: int, error_model: Mapping[str, Any] | None,
                  exact_2d: bool) -> None:
         missing = [k for k in ("world", "cam_orientation", "cam_translation", "clip", "resolution")
@@ -152,9 +148,6 @@ class RowAugmenter:
                                 f"does not carry world-frame 3D and cameras); use augment=none")
         self.arrays, self.cfg, self.seed, self.n = arrays, cfg, int(seed), len(arrays)
         self.errors = self._error_model(cfg.detector_errors, error_model, exact_2d)
-        if self.errors is not None and max(self.errors.limb_swap_frames) >= self.ERROR_FRAMES:
-            raise PoseDataError(f"augment.detector_errors: limb swaps of {self.errors.limb_swap_frames} frames need "
-                                f"more than the {self.ERROR_FRAMES}-frame error sequence")
         self.low = self.high = None
         if cfg.bone_direction.enabled:  # the training split's range of every bone's direction in its parent's frame
             self.low, self.high = T.direction_range(arrays.world, cfg.bone_direction.percentiles)
@@ -223,8 +216,7 @@ class RowAugmenter:
             w = a.resolution[src, 0, None, None].astype(np.float64)  # (k, 1, 1) image width, pixels
             offset = np.concatenate([np.ones_like(w), a.resolution[src, 1, None, None] / w], axis=-1)  # (k, 1, 2)
             px = (pose_2d + offset) * w / 2.0  # (k, 17, 2) pixels (geometry.cameras.image_coordinates per row)
-            seq = np.repeat(px[:, None], self.ERROR_FRAMES, axis=1)  # (k, F, 17, 2): one sequence per row
-            noisy = np.stack([apply_detector_noise(s, self.errors, g)[-1] for s, g in zip(seq, draws.generators)])
+            noisy = one_frame_noise(px, self.errors, draws.generators)  # (k, 17, 2) one frame's law, row by row
             pose_2d = noisy / w * 2.0 - offset
         return {"pose_2d": pose_2d, "pose_3d": pose_3d, "root": root}
 

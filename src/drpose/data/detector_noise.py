@@ -14,10 +14,13 @@ Four effects, all magnitudes in :class:`DetectorNoiseConfig`:
    two elbows and wrists, chosen at random) and lasts a uniform number of frames in ``limb_swap_frames``.
 
 Everything is drawn from one generator in a fixed order, so a seed gives the same errors every time.
+:func:`one_frame_noise` draws the same law for single frames (the training augmentation's rows), vectorised
+over rows that each have their own generator.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -129,3 +132,39 @@ def apply_detector_noise(
 
     out = out.astype(arr.dtype if np.issubdtype(arr.dtype, np.floating) else np.float64)
     return out[0] if arr.ndim == 3 else out
+
+
+def one_frame_noise(pose_2d_px: np.ndarray, cfg: DetectorNoiseConfig,
+                    generators: Sequence[np.random.Generator]) -> np.ndarray:
+    """Detector-like copies (k, 17, 2) of k exact single frames (k, 17, 2), pixels: each the law of one frame
+    of :func:`apply_detector_noise`'s stationary sequence, row i drawing from ``generators[i]`` alone.
+
+    One frame of the AR(1) process is N(0, sigma^2) whatever ``frame_correlation``; a limb swap covers the
+    frame when one started d frames before it (d < the longest swap) and lasts more than d frames.
+    """
+    poses = np.asarray(pose_2d_px, dtype=np.float64)
+    k, (lo, hi), limbs = len(poses), cfg.limb_swap_frames, len(SWAP_LIMBS)
+    if poses.shape != (k, NUM_JOINTS, 2) or len(generators) != k:
+        raise ValueError(f"one_frame_noise: expected ({len(generators)}, {NUM_JOINTS}, 2) poses, one per generator, "
+                         f"found {tuple(poses.shape)}")
+    if k == 0:
+        return poses.copy()
+    u = np.stack([g.random(3 * hi + NUM_JOINTS) for g in generators])  # (k, 3 hi + 17) uniforms
+    z = np.stack([g.standard_normal((2, NUM_JOINTS, 2)) for g in generators])  # (k, 2, 17, 2) normals
+    before = np.arange(hi)  # (hi,) frames between a swap's start and this frame
+    starts = u[:, :hi] < cfg.p_limb_swap_start  # (k, hi)
+    limb = (u[:, hi:2 * hi] * limbs).astype(np.int64)  # (k, hi) uniform over the limb pairs
+    length = lo + (u[:, 2 * hi:3 * hi] * (hi - lo + 1)).astype(np.int64)  # (k, hi) uniform in [lo, hi]
+    covers = starts & (length > before)  # (k, hi)
+
+    out = poses.copy()
+    for index, (right, left) in enumerate(SWAP_LIMBS):
+        swapped = (covers & (limb == index)).any(axis=1)  # (k,)
+        labels = list(right) + list(left)
+        rows = out[swapped]  # (S, 17, 2), a copy
+        rows[:, labels] = rows[:, list(left) + list(right)]
+        out[swapped] = rows
+    sigma = np.asarray(cfg.sigma_px, dtype=np.float64)[:, None]  # (17, 1)
+    out += sigma * z[:, 0]  # (k, 17, 2) the stationary per-joint error
+    gross = u[:, 3 * hi:] < cfg.p_outlier  # (k, 17)
+    return out + np.where(gross[..., None], z[:, 1] * cfg.sigma_outlier_px, 0.0)
