@@ -32,6 +32,9 @@ focal_length: null    # [fx, fy]
 center: null          # [cx, cy]
 conf_threshold: 0.3   # joints below this confidence are filled from neighbouring frames
 max_missing_share: 0.5
+# No future frame anywhere (missing joints held, trailing framing median, causal smoother only): null = as the
+# checkpoint (true for a causal temporal predictor), true | false (a temporal checkpoint must agree; docs/keypoints.md)
+causal: null
 # none | val: also pose_3d_smoothed, the checkpoint's validation-chosen smoother (eval.smooth=fit; docs/temporal.md)
 smooth: none
 reduction: aggregate  # aggregate (JPMA with the estimated root) | average

@@ -17,6 +17,15 @@ video's frame rate (NaN when the input has none), ``input_kind`` () image | fold
 or a crop around a small person: :mod:`drpose.inference.framing`). Detector input adds ``detected`` (N,),
 ``damaged`` (N,) (frames decoded only in part: flagged invalid) and BlazePose's own ``landmarks_33``
 (N, 33, 2) and ``scores_33`` (N, 33).
+
+A single-frame checkpoint lifts each frame alone; a temporal one (``predictor=tcn``) lifts each frame from
+its window of the followed person's normalised 2D, built as training builds them (edge frames repeated):
+a frame without the person ends the window's run (restart, no window reaches across a gap; the gap's
+frames are a run of their own over their filled keypoints). The refiner is per frame either way, and
+there is one output entry per input frame. ``causal=true`` (implied by a causal temporal checkpoint,
+refused with a centred one) reads no future frame anywhere: missing joints hold their last seen value,
+the framing's median is trailing and ``smooth=val`` needs a causal stored smoother
+(:mod:`drpose.cli.predict_windows`; docs/keypoints.md, "Temporal checkpoints and causal=true").
 """
 
 from __future__ import annotations
@@ -38,6 +47,7 @@ from drpose.checkpoints.calibration import joint_uncertainty
 from drpose.checkpoints.files import resolve_checkpoint
 from drpose.checkpoints.smooth_sidecar import read_smooth_choice
 from drpose.checkpoints.stored import read_checkpoint
+from drpose.cli.predict_windows import causal_mode, describe, predictor_frames
 from drpose.cli.user_errors import reports_override_errors, reports_user_errors
 from drpose.diffusion.reduction import aggregate_jpma, average
 from drpose.errors import UserError
@@ -112,21 +122,25 @@ def camera_vectors(inp: Inputs2D, cfg: DictConfig, framing: Framing) -> np.ndarr
     return out
 
 
-def frame_people(xy: np.ndarray, inp: Inputs2D, cfg: DictConfig) -> Framing:
+def frame_people(xy: np.ndarray, inp: Inputs2D, cfg: DictConfig, causal: bool) -> Framing:
     """``framing=person``: virtual crops around small people (a 1 s running median of their size in a video,
-    25 frames in a keypoint file, none across a folder's photos); ``framing=image``: the whole images."""
+    25 frames in a keypoint file, none across a folder's photos; trailing with ``causal``);
+    ``framing=image``: the whole images."""
     if cfg.framing not in FRAMINGS:
         raise UserError(f"framing={cfg.framing}: expected one of {', '.join(FRAMINGS)}")
     if cfg.framing == "image":
         return whole_images(inp.sizes)
     kind = inp.detections.kind if inp.detections is not None else "keypoints"
     window = {"video": int(round(inp.fps)) if np.isfinite(inp.fps) else 25, "keypoints": 25}.get(kind, 1)
-    return person_framing(xy, inp.sizes, window=window)
+    return person_framing(xy, inp.sizes, window=window, causal=causal)
 
 
-def lift(module: Any, x: torch.Tensor, camera: torch.Tensor, weights: torch.Tensor, sampler: SamplerSettings,
-         cfg: DictConfig, seconds: dict[str, float]) -> dict[str, torch.Tensor]:
-    """Predictor, root and refiner over ``cfg.batch_size`` frames at a time (a progress bar over frames)."""
+def lift(module: Any, frames: Any, x: torch.Tensor, camera: torch.Tensor, weights: torch.Tensor,
+         sampler: SamplerSettings, cfg: DictConfig, seconds: dict[str, float]) -> dict[str, torch.Tensor]:
+    """Predictor, root and refiner over ``cfg.batch_size`` frames at a time (a progress bar over frames).
+
+    ``frames``: what the predictor reads, sliced like ``x`` (N, 17, 2): ``x`` itself, or a temporal
+    predictor's windows (:func:`drpose.cli.predict_windows.predictor_frames`)."""
     from tqdm import tqdm
 
     parts: dict[str, list[torch.Tensor]] = {"initial": [], "root": [], "hyps": [], "refined": [], "flip_gap": []}
@@ -135,7 +149,7 @@ def lift(module: Any, x: torch.Tensor, camera: torch.Tensor, weights: torch.Tens
         sl = slice(s, s + cfg.batch_size)
         retune()  # threads=auto: the cores other processes left free (drpose.threads)
         start = time.perf_counter()
-        initial, y_bar, y_bar_flipped, flip_gap = module.conditioning(x[sl])  # (B, 17, 3) metres each
+        initial, y_bar, y_bar_flipped, flip_gap = module.conditioning(frames[sl])  # (B, 17, 3) metres each
         root = estimate_root(initial, x[sl], camera[sl], weights[sl])  # (B, 3)
         seconds["lifter"] += time.perf_counter() - start
         start = time.perf_counter()
@@ -154,6 +168,21 @@ def lift(module: Any, x: torch.Tensor, camera: torch.Tensor, weights: torch.Tens
     return {k: torch.cat(v) for k, v in parts.items()}
 
 
+def stored_smoother(cfg: DictConfig, ckpt: Any, fps: float, causal: bool) -> dict[str, Any] | None:
+    """``smooth=val``: the checkpoint's validation-chosen smoother (drpose.evaluation.smoothing_step) at the
+    input's frame rate (``cfg.fps`` when it has none), causal when ``causal`` is; ``smooth=none``: None."""
+    if cfg.smooth == "none":
+        return None
+    if cfg.smooth != "val":
+        raise UserError(f"smooth={cfg.smooth}: expected none or val (the smoother chosen with eval.smooth=fit)")
+    choice = at_rate(read_smooth_choice(ckpt.path, ckpt.state_dict), float(fps) if np.isfinite(fps) else float(cfg.fps))
+    if causal and not choice["causal"]:
+        raise UserError(f"smooth=val with causal=true: the stored smoother ({choice['method']}) of {ckpt.path} was "
+                        "chosen centred (it reads later frames): choose a causal one with eval.smooth=fit "
+                        "eval.smooth_causal=true, or use smooth=none")
+    return choice
+
+
 def predict(cfg: DictConfig) -> tuple[dict[str, np.ndarray], dict[str, float]]:
     """The output arrays (module docstring) and the seconds spent per stage."""
     sampler = SamplerSettings.from_config(cfg.sampler)
@@ -161,31 +190,35 @@ def predict(cfg: DictConfig) -> tuple[dict[str, np.ndarray], dict[str, float]]:
     inp = read_inputs(cfg)
     ckpt = read_checkpoint(path)
     module, _ = load_drpose(ckpt)
-    if getattr(module.predictor, "temporal", False):
-        raise UserError(f"ckpt_path={path}: a temporal predictor ({ckpt.cfg['predictor']['name']}); predict.py lifts "
-                        "single frames so far (docs/temporal.md, 'Not yet wired'): use a single-frame checkpoint")
+    causal = causal_mode(cfg.causal, module.predictor, path)
+    smoother = stored_smoother(cfg, ckpt, inp.fps, causal)  # checked before the lifting
     module = module.to(cfg.device)
     if inp.detections is not None:  # BlazePose places hidden joints too: only frames without a person are filled
         filled = fill_absent_frames(inp.xy, inp.conf, inp.detections.detected, threshold=cfg.conf_threshold,
-                                    max_missing_share=cfg.max_missing_share)
+                                    max_missing_share=cfg.max_missing_share, causal=causal)
         filled.valid[inp.detections.damaged] = False  # decoded only in part (docs/keypoints.md, "Damaged ...")
+        absent = ~inp.detections.detected  # (N,)
     else:
-        filled = fill_missing(inp.xy, inp.conf, threshold=cfg.conf_threshold, max_missing_share=cfg.max_missing_share)
+        filled = fill_missing(inp.xy, inp.conf, threshold=cfg.conf_threshold, max_missing_share=cfg.max_missing_share,
+                              causal=causal)
+        absent = filled.missing.all(axis=1)  # (N,) no joint of the person
     n = len(inp.xy)
     if (~filled.valid).any():
         log.warning("%d of %d frames have no person, too many missing joints or damaged data: predicted but "
                     "flagged valid=False",
                     (~filled.valid).sum(), n)
     dev = torch.device(cfg.device)
-    framing = frame_people(filled.xy, inp, cfg)
+    framing = frame_people(filled.xy, inp, cfg, causal)
     x = torch.as_tensor(framing.to_model(filled.xy), device=dev)  # (N, 17, 2)
+    frames = predictor_frames(module.predictor, x, absent, causal)  # (N, 17, 2), or windows (N, RF, 17, 2)
     camera = torch.as_tensor(camera_vectors(inp, cfg, framing), device=dev)  # (N, 9)
     w = ~filled.missing
-    w[~w.any(axis=1)] = True  # no joint of its own: the root follows the filled (interpolated) keypoints
+    w[~w.any(axis=1)] = True  # no joint of its own: the root follows the filled (interpolated or held) keypoints
     weights = torch.as_tensor(w, dtype=torch.float32, device=dev)
     seconds = {"detector": inp.detections.detect_seconds if inp.detections else math.nan, "lifter": 0.0, "refiner": 0.0}
+    log.info("lifting %d frames: the predictor reads %s", n, describe(module.predictor, causal))
     with torch.no_grad():
-        res = lift(module, x, camera, weights, sampler, cfg, seconds)
+        res = lift(module, frames, x, camera, weights, sampler, cfg, seconds)
     hyps = res["hyps"]
     spread = (hyps - hyps.mean(1, keepdim=True)).norm(dim=-1).mean(1)  # (N, 17)
     mm = lambda t: (t.detach().cpu().double() * 1000.0).numpy().astype(np.float32)  # noqa: E731
@@ -206,13 +239,10 @@ def predict(cfg: DictConfig) -> tuple[dict[str, np.ndarray], dict[str, float]]:
         det = inp.detections
         out |= {"detected": det.detected, "damaged": det.damaged, "landmarks_33": det.landmarks.astype(np.float32),
                 "scores_33": det.visibility.astype(np.float32)}
-    if cfg.smooth == "val":  # the checkpoint's validation-chosen smoother (drpose.evaluation.smoothing_step)
-        rate = float(inp.fps) if np.isfinite(inp.fps) else float(cfg.fps)
-        choice = at_rate(read_smooth_choice(ckpt.path, ckpt.state_dict), rate)
-        out["pose_3d_smoothed"] = smooth_runs(out["pose_3d"], out["valid"], choice).astype(np.float32)
-        log.info("smoothed pose_3d with the stored %s %s at %.1f frames/s", choice["method"], choice["params"], rate)
-    elif cfg.smooth != "none":
-        raise UserError(f"smooth={cfg.smooth}: expected none or val (the smoother chosen with eval.smooth=fit)")
+    if smoother is not None:
+        out["pose_3d_smoothed"] = smooth_runs(out["pose_3d"], out["valid"], smoother).astype(np.float32)
+        log.info("smoothed pose_3d with the stored %s %s at %.1f frames/s", smoother["method"], smoother["params"],
+                 smoother["fps"])
     return out, seconds
 
 

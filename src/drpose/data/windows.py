@@ -39,6 +39,19 @@ def sequence_windows(length: int, frames: np.ndarray, window: int, causal: bool)
     return np.clip(idx, 0, length - 1)
 
 
+def run_windows(runs: np.ndarray, window: int, causal: bool) -> np.ndarray:
+    """Windows (N, T) into one sequence of N frames split into runs (``runs`` (N,): one id per frame, a new
+    run wherever it changes): each frame's window stays inside its own run, whose edge frames are repeated
+    as a clip's are (:func:`sequence_windows`); a causal window needs only its run's start, never its end."""
+    runs = np.asarray(runs)
+    if runs.ndim != 1:
+        raise ValueError(f"run_windows: expected one run id per frame (N,), got shape {runs.shape}")
+    starts = np.flatnonzero(np.r_[True, runs[1:] != runs[:-1]]) if len(runs) else np.zeros(0, np.int64)
+    ends = np.r_[starts[1:], len(runs)]
+    parts = [a + sequence_windows(b - a, np.arange(b - a), window, causal) for a, b in zip(starts, ends)]
+    return np.concatenate(parts) if parts else np.zeros((0, check_window(window, causal)[0]), np.int64)  # (N, T)
+
+
 @dataclass(frozen=True)
 class FrameWindows:
     """Every frame of a split's sequences (M, 17, 2) and each sample's window into them (N, T)."""

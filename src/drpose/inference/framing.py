@@ -11,7 +11,8 @@ ratio and a width where they span exactly that share. A crop is only a shift of 
 keeps its focal length in pixels and its principal point moves with the crop's corner, so the root
 estimate and the reprojection of the hypotheses (JPMA) stay those of the real camera. People who are
 large enough, and every frame with ``framing=image``, are normalised by the whole image as before.
-In a sequence the person's size is a running median over ``window`` frames, so the zoom does not flicker.
+In a sequence the person's size is a running median over ``window`` frames, so the zoom does not flicker:
+centred, or with ``causal`` trailing (the frame and the ``window - 1`` before it, no future frame).
 """
 
 from __future__ import annotations
@@ -65,20 +66,21 @@ def whole_images(sizes: np.ndarray) -> Framing:
     return Framing(origin=np.zeros_like(sizes), size=sizes.copy(), full_width=sizes[:, 0].copy())
 
 
-def running_median(values: np.ndarray, window: int) -> np.ndarray:
-    """Median of ``values`` over a centred window of ``window`` frames (shorter at the ends); 1 = unchanged."""
+def running_median(values: np.ndarray, window: int, causal: bool = False) -> np.ndarray:
+    """Median of ``values`` over a centred window of ``window`` frames (shorter at the ends), or with ``causal``
+    a trailing one (the frame and the ``window - 1`` before it; shorter at the start); 1 = unchanged."""
     if window <= 1 or len(values) <= 1:
         return values.copy()
-    half = window // 2
-    return np.array([np.median(values[max(0, i - half): i + half + 1]) for i in range(len(values))])
+    before, after = (window - 1, 0) if causal else (window // 2, window // 2)
+    return np.array([np.median(values[max(0, i - before): i + after + 1]) for i in range(len(values))])
 
 
 def person_framing(xy: np.ndarray, sizes: np.ndarray, window: int = 1,
-                   share: float = TRAINING_PERSON_SHARE) -> Framing:
+                   share: float = TRAINING_PERSON_SHARE, causal: bool = False) -> Framing:
     """Virtual crops around each frame's person (keypoints ``xy`` (N, 17, 2) pixels, no NaN) where they are small.
 
     ``sizes`` (N, 2) are the image width and height; ``window`` frames of running median smooth the
-    person's size in a sequence (1 for independent photos).
+    person's size in a sequence (1 for independent photos), trailing with ``causal``.
     """
     xy = np.asarray(xy, dtype=np.float64)
     sizes = np.asarray(sizes, dtype=np.float64)
@@ -86,7 +88,7 @@ def person_framing(xy: np.ndarray, sizes: np.ndarray, window: int = 1,
         raise ValueError(f"person_framing: expected finite keypoints (N, 17, 2) and sizes (N, 2), found "
                          f"{xy.shape} and {sizes.shape}")
     lo, hi = xy.min(axis=1), xy.max(axis=1)  # (N, 2)
-    span = running_median((hi - lo).max(axis=1), window)  # (N,) the person's size in pixels
+    span = running_median((hi - lo).max(axis=1), window, causal)  # (N,) the person's size in pixels
     full_w = sizes[:, 0]
     crop_w = np.clip(span / share, full_w / MAX_ZOOM, full_w)
     cropped = crop_w < full_w

@@ -1,5 +1,6 @@
-"""The missing-joint policy: joints missing or below a confidence threshold are interpolated over time, and
-frames with too many of them are marked invalid (``docs/keypoints.md``)."""
+"""The missing-joint policy: joints missing or below a confidence threshold are interpolated over time (or,
+``causal``, the last seen value held: no future frame is read), and frames with too many of them are marked
+invalid (``docs/keypoints.md``)."""
 
 from __future__ import annotations
 
@@ -28,12 +29,17 @@ def fill_missing(
     threshold: float = DEFAULT_CONF_THRESHOLD,
     max_missing_share: float = DEFAULT_MAX_MISSING_SHARE,
     times: np.ndarray | None = None,
+    causal: bool = False,
 ) -> FilledKeypoints:
     """Fill joints with ``conf < threshold`` (or NaN conf / coordinates) from the same joint over time.
 
     Linear interpolation between the nearest valid frames (``times``, default the frame index); before the
     first or after the last valid frame the nearest valid value is held. A frame is invalid when more than
     ``max_missing_share`` of its joints were missing, or when some joint is missing in every frame.
+
+    ``causal``: each frame is filled from itself and earlier frames only: a missing joint holds its last
+    present value; before the joint's first present frame it is left as given and the frame is invalid
+    (some joint missing in every frame so far). No output of a frame depends on a later frame.
     """
     kp = np.asarray(kp, dtype=np.float64)
     conf = np.asarray(conf, dtype=np.float64)
@@ -50,6 +56,8 @@ def fill_missing(
     if times.shape != (n,) or not np.all(np.isfinite(times)) or np.any(np.diff(times) <= 0):
         raise ValueError(f"fill_missing: times must be {n} finite, strictly increasing values")
     missing = ~(conf >= threshold) | ~np.all(np.isfinite(kp), axis=-1)  # (N, 17); NaN conf compares False
+    if causal:
+        return _hold_last(kp, missing, max_missing_share)
     out = kp.copy()
     for j in np.flatnonzero(missing.any(axis=0)):
         good = ~missing[:, j]
@@ -62,12 +70,25 @@ def fill_missing(
     return FilledKeypoints(xy=out, missing=missing, valid=valid)
 
 
+def _hold_last(kp: np.ndarray, missing: np.ndarray, max_missing_share: float) -> FilledKeypoints:
+    """:func:`fill_missing`'s causal policy: each missing joint takes its last present value."""
+    frames = np.arange(len(kp))[:, None]  # (N, 1)
+    last = np.maximum.accumulate(np.where(missing, -1, frames), axis=0)  # (N, 17) last present frame, -1: none yet
+    seen = last >= 0
+    out = kp.copy()
+    f, j = np.nonzero(missing & seen)
+    out[f, j] = kp[last[f, j], j]
+    valid = (missing.mean(axis=1) <= max_missing_share) & seen.all(axis=1)
+    return FilledKeypoints(xy=out, missing=missing, valid=valid)
+
+
 def fill_absent_frames(
     kp: np.ndarray,
     conf: np.ndarray,
     present: np.ndarray,
     threshold: float = DEFAULT_CONF_THRESHOLD,
     max_missing_share: float = DEFAULT_MAX_MISSING_SHARE,
+    causal: bool = False,
 ) -> FilledKeypoints:
     """The policy for a detector that places every joint of the person it finds (BlazePose does, hidden ones too).
 
@@ -76,7 +97,8 @@ def fill_absent_frames(
     from seconds away, or from another person); only frames without a person (``present`` False) are filled,
     every joint interpolated over time as in :func:`fill_missing`. ``missing`` and ``valid`` follow the
     confidences as there: a frame without a person, or with more than ``max_missing_share`` of its joints
-    below ``threshold``, is invalid.
+    below ``threshold``, is invalid. ``causal``: frames without a person hold the last frame with one
+    (:func:`fill_missing`'s causal policy); before the first, their keypoints stay as given.
     """
     kp = np.asarray(kp, dtype=np.float64)
     present = np.asarray(present, dtype=bool)
@@ -85,7 +107,7 @@ def fill_absent_frames(
     if not np.isfinite(kp[present]).all():
         raise ValueError("fill_absent_frames: a frame with a person has non-finite keypoints")
     by_frame = fill_missing(kp, np.repeat(present[:, None], NUM_JOINTS, axis=1).astype(np.float64), threshold=0.5,
-                            max_missing_share=1.0)
-    confidences = fill_missing(kp, conf, threshold=threshold, max_missing_share=max_missing_share)
+                            max_missing_share=1.0, causal=causal)
+    confidences = fill_missing(kp, conf, threshold=threshold, max_missing_share=max_missing_share, causal=causal)
     valid = (confidences.missing.mean(axis=1) <= max_missing_share) & present
     return FilledKeypoints(xy=by_frame.xy, missing=confidences.missing, valid=valid)
