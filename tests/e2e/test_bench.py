@@ -131,6 +131,10 @@ def test_quick_run_layout(quick_result: dict) -> None:
     x = r["export"]
     assert x["batch"] == 2 and _positive(x["poses_per_s"]) and _positive(x["eager_poses_per_s"])
     assert x["matches_eager"] and x["max_abs_diff_mm"] < 1e-3  # same seed, same noise: fp32 rounding only
+    p = r["temporal"]
+    assert (p["predictor"], p["receptive_field"], p["causal"], p["H"], p["frames"]) == ("tcn", 27, False, 1, 16)
+    assert all(_positive(p[k]) for k in ("frames_per_s", "lifter_frames_per_s", "refiner_frames_per_s"))
+    assert r["targets"]["temporal_frames_per_s"]["achieved"] == p["frames_per_s"]
     c = r["contended"]
     assert c["threads"]["one_thread"] == 1 and all(_positive(c[k + "_per_s"]) for k in c["threads"])
     assert r["targets"]["export_max_abs_diff_mm"]["met"] is True
@@ -224,7 +228,7 @@ def test_report_names_every_measurement(quick_result: dict) -> None:
     text = format_report(quick_result)
     for label in ("sampling H=10 K=10 B=4 flip fp32", "training B=32", "refiner pass sgct_prm", "predictor dcgct",
                   "naive refine_naive H=10 K=1", "scaling (batch 1)", "bf16 sampling H=10 K=10", "eval test loop H=10 K=10",
-                  "export (ONNX", "beside a busy", "peak memory",
+                  "export (ONNX", "temporal (predict.py, tcn receptive field 27", "beside a busy", "peak memory",
                   "top ops of one refiner pass"):
         assert label in text
 

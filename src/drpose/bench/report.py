@@ -59,6 +59,11 @@ def format_report(r: dict[str, Any]) -> str:
                  f"export (ONNX, {x['runtime']}) H={x['H']} K={x['K']} B={x['batch']}: {x['poses_per_s']:.1f} poses/s, "
                  f"eager {x['eager_poses_per_s']:.1f} ({x['speedup_vs_eager']:.2f}x), max |diff| "
                  f"{x['max_abs_diff_mm']:.1e} mm")
+    if r.get("temporal"):
+        p = r["temporal"]
+        lines.append(f"temporal (predict.py, {p['predictor']} receptive field {p['receptive_field']} + {p['refiner']} "
+                     f"H={p['H']} K={p['K']}, {p['frames']} frames, {p['threads']} thr): {p['frames_per_s']:.1f} "
+                     f"frames/s (lifter {p['lifter_frames_per_s']:.1f}, refiner {p['refiner_frames_per_s']:.1f})")
     if r.get("contended"):
         c = r["contended"]
         lines.append(f"beside a busy {c['busy_process_threads']}-thread process, H={c['H']} K={c['K']}: "

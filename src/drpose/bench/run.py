@@ -34,6 +34,7 @@ from drpose.bench.measure import (
 )
 from drpose.bench.memory import PeakMemory
 from drpose.bench.targets import add_comparisons
+from drpose.bench.temporal_row import bench_temporal, temporal_module
 from drpose.bench.timing import device_name, matmul_gflops, paired_rates
 
 DEFAULT_GRID = ((1, 1), (10, 1), (1, 10), (10, 10))
@@ -54,13 +55,15 @@ class Sizes:
     accuracy_poses: int  # test poses of the bf16 MPJPE check
     eval_poses: int  # test poses of the eval row
     export_batch: int  # poses of the export row
+    temporal_frames: int  # frames of the temporal row's sequence
 
 
 FULL = Sizes(batch=512, scaling_batch=8, scaling_grid=((10, 10), (40, 10), (10, 40)), pass_batch=1024,
              train_batch=512, matmul_n=2048, data_limit=None, min_time=3.0, accuracy_poses=512, eval_poses=512,
-             export_batch=64)
+             export_batch=64, temporal_frames=1024)
 QUICK = Sizes(batch=4, scaling_batch=1, scaling_grid=((2, 2), (8, 2), (2, 8)), pass_batch=64, train_batch=32,
-              matmul_n=256, data_limit=32, min_time=0.0, accuracy_poses=8, eval_poses=8, export_batch=2)
+              matmul_n=256, data_limit=32, min_time=0.0, accuracy_poses=8, eval_poses=8, export_batch=2,
+              temporal_frames=16)
 
 
 def sampling_row(rows: list[dict[str, Any]], H: int, K: int, compile: bool) -> dict[str, Any] | None:
@@ -85,8 +88,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     module = (trained if trained is not None else random_module(args, cfg)).to(device)
     args.chunk_rows = args.chunk_rows or int(module.sampler["chunk_rows"])
     dm = build_data(cfg)
-    test = {k: dm.dataset("test").tensors[k].to(device) for k in ("pose_2d", "pose_3d", "index")}
-    take = lambda n: test["pose_2d"][torch.arange(n, device=device) % len(test["pose_2d"])]  # noqa: E731
+    test = {k: dm.dataset("test").tensors[k].to(device) for k in ("pose_2d", "pose_3d", "index", "camera")}
+    cycled = lambda n: torch.arange(n, device=device) % len(test["pose_2d"])  # noqa: E731  (rows 0..n-1, repeated)
+    take = lambda n: test["pose_2d"][cycled(n)]  # noqa: E731
     result: dict[str, Any] = {"machine": {}}
 
     xp = take(sizes.pass_batch)
@@ -141,6 +145,10 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         {"skipped": "the exported runner is CPU only (onnxruntime CPU provider)"} if device.type != "cpu" else
         bench_export(module, take(sizes.export_batch), torch.arange(sizes.export_batch, device=device), bH, bK,
                      timer, torch.get_num_threads()))
+    tcn = compose_config(argparse.Namespace(**{**vars(args), "predictor": "tcn"}), data, data_overrides).predictor
+    result["temporal"] = bench_temporal(temporal_module(module, tcn, args.seed), take(sizes.temporal_frames),
+                                        test["camera"][cycled(sizes.temporal_frames)], args.chunk_rows, device,
+                                        sizes.min_time)
     cH, cK = args.contended_hk
     result["contended"] = {"H": cH, "K": cK, "batch": len(x), **bench_contended(
         sampling_fn(module, x, ids, cH, cK, "fp32", args.chunk_rows), len(x), timer)}

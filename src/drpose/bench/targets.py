@@ -16,13 +16,16 @@ PUBLIC_CODE = {
 # sampler in dense FLOPs. Round 2 (issue 14): H=10, K=10 fp32 at >= 50% of the matmul rate in FLOPs done (the
 # faster of eager and compiled), bf16 >= 2x the fp32 reference (eager) with |MPJPE change| <= 0.2 mm, training
 # >= 1,500 samples/s, eval.py's test loop within 1.3x of the sampler, the exported sampler equal to eager.
+# Issue 25: predict.py with a temporal checkpoint (TCN, receptive field 27, + the refiner at H=1) at >= 50 frames/s
+# on 2 cores.
 # name -> (target, "min" if the achieved value must be at least the target, "max" if at most).
 TARGETS = {"sampling_H10_K10": (3 * PUBLIC_CODE["sampling_H10_K10"][0], "min"),
            "refiner_fraction_of_fp32_matmul": (0.35, "min"),
            "sampling_H10_K10_dense_fraction_of_fp32_matmul": (0.35, "min"), "training": (750.0, "min"),
            "sampling_H10_K10_fraction_of_fp32_matmul": (0.5, "min"), "bf16_speedup": (2.0, "min"),
            "bf16_abs_delta_mm": (0.2, "max"), "training_round2": (1500.0, "min"),
-           "eval_vs_sampling": (1 / 1.3, "min"), "export_max_abs_diff_mm": (1e-3, "max")}
+           "eval_vs_sampling": (1 / 1.3, "min"), "export_max_abs_diff_mm": (1e-3, "max"),
+           "temporal_frames_per_s": (50.0, "min")}
 
 
 def add_comparisons(result: dict[str, Any]) -> None:
@@ -58,7 +61,8 @@ def add_comparisons(result: dict[str, Any]) -> None:
                 "bf16_speedup": bf16 and bf16["speedup"], "bf16_abs_delta_mm": bf16 and abs(bf16["delta_mm"]),
                 "training_round2": rate(ours["training"]),
                 "eval_vs_sampling": result["eval"]["vs_sampling"] if result.get("eval") else None,
-                "export_max_abs_diff_mm": export.get("max_abs_diff_mm")}
+                "export_max_abs_diff_mm": export.get("max_abs_diff_mm"),
+                "temporal_frames_per_s": result["temporal"]["frames_per_s"] if result.get("temporal") else None}
     result["targets"] = {}
     for k, (target, sense) in TARGETS.items():
         got = achieved[k]
