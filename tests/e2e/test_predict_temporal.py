@@ -75,17 +75,19 @@ def later_frame_changed(xy, conf, k: int):
 EARLIER = ("pose_3d", "initial", "hypotheses", "root", "valid", "missing", "crop_origin", "crop_size")
 
 
-def with_causal_smoother(tmp_path, ckpt):
-    """A copy of the checkpoint with a causal One-Euro smoother stored beside it (smooth=val)."""
+CAUSAL_ONE_EURO = {"method": "one_euro", "params": {"min_cutoff": 1.0, "beta": 0.5}, "causal": True, "fps": 25.0}
+CENTRED_SAVGOL = {"method": "savgol", "params": {"window": 5, "order": 2}, "causal": False, "fps": 25.0}
+
+
+def with_smoother(tmp_path, ckpt, choice):
+    """A copy of the checkpoint with ``choice`` stored beside it as the validation-chosen smoother (smooth=val)."""
     from drpose.checkpoints.smooth_sidecar import store_smooth_choice
     from drpose.checkpoints.stored import read_checkpoint
 
     copy = tmp_path / "model" / "refiner.ckpt"
     copy.parent.mkdir(parents=True)
     shutil.copy(ckpt, copy)
-    choice = {"method": "one_euro", "params": {"min_cutoff": 1.0, "beta": 0.5}, "causal": True, "fps": 25.0,
-              "split": "val"}
-    store_smooth_choice(copy, read_checkpoint(copy).state_dict, choice)
+    store_smooth_choice(copy, read_checkpoint(copy).state_dict, {**choice, "split": "val"})
     return copy
 
 
@@ -94,7 +96,7 @@ def test_causal_outputs_never_read_a_later_frame(tmp_path, request, model):
     """Frame 12's 2D changes: frames 0-11 keep every output (the centred fill would take joint 13 of frames
     8-11 from frame 12, the centred 25-frame median of the framing would see it from frame 0 on)."""
     if model == "causal_tcn":
-        ckpt, extra = with_causal_smoother(tmp_path, request.getfixturevalue("causal_tcn")), ["smooth=val"]
+        ckpt, extra = with_smoother(tmp_path, request.getfixturevalue("causal_tcn"), CAUSAL_ONE_EURO), ["smooth=val"]
     else:
         ckpt, extra = request.getfixturevalue("tiny_refiner_ckpt"), ["causal=true"]
     xy, conf = sequence()
@@ -181,3 +183,6 @@ def test_short_sequence_and_causal_option_mistakes(tmp_path, causal_tcn, centred
         run(tmp_path / "a", centred_tcn, xy, conf, "causal=true")
     with pytest.raises(UserError, match="causal=false: .* is a causal temporal predictor"):
         run(tmp_path / "b", causal_tcn, xy, conf, "causal=false")
+    centred_smoother = with_smoother(tmp_path, causal_tcn, CENTRED_SAVGOL)
+    with pytest.raises(UserError, match=r"smooth=val with causal=true: the stored smoother \(savgol\)"):
+        run(tmp_path / "c", centred_smoother, xy, conf, "smooth=val")
