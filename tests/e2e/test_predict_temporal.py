@@ -37,10 +37,11 @@ def centred_tcn(tmp_path_factory):
     return train_tcn(tmp_path_factory, causal=False)
 
 
-def sequence(n: int = N):
+def sequence(n: int = N, unseen: bool = False):
     """A small person (about 60 x 120 px in 640 x 480: framing=person crops) walking right and changing size;
     joint 13 is missing in frames 8-11 (filled from frame 12 when the fill may look ahead), frames 5-6 have
-    no person: (N, 17, 2) pixels (NaN where missing) and (N, 17) confidences."""
+    no person (``unseen``: joint 2 is missing in frames 0-1 too): (N, 17, 2) pixels (NaN where missing) and
+    (N, 17) confidences."""
     rng = np.random.default_rng(0)
     base = np.stack([rng.uniform(-30, 30, 17), rng.uniform(-60, 60, 17)], axis=-1)  # (17, 2)
     scale = 1.0 + 0.3 * np.sin(np.arange(n) / 3.0)  # (N,)
@@ -49,6 +50,8 @@ def sequence(n: int = N):
     conf = np.full((n, 17), 0.9)
     conf[8:12, 13] = 0.0
     conf[5:7] = 0.0
+    if unseen:
+        conf[:2, 2] = 0.0
     xy[conf == 0] = np.nan
     return xy, conf
 
@@ -122,7 +125,8 @@ def test_the_centred_fill_and_framing_would_read_later_frames(tmp_path, tiny_ref
 
 
 def offline_windows(x: np.ndarray, present: np.ndarray, window: int, causal: bool) -> np.ndarray:
-    """Training's windows (drpose.data.windows.sequence_windows) per run of present or absent frames: (N, T, 17, 2)."""
+    """Training's windows (drpose.data.windows.sequence_windows) per run of frames with the same ``present``
+    (N,): (N, T, 17, 2)."""
     from drpose.data.windows import sequence_windows
 
     out = []
@@ -135,19 +139,21 @@ def offline_windows(x: np.ndarray, present: np.ndarray, window: int, causal: boo
 @pytest.mark.parametrize("causal", [True, False])
 def test_predict_equals_an_offline_evaluation_of_the_same_windows(tmp_path, causal_tcn, centred_tcn, causal):
     """framing=image: the model's 2D is the filled keypoints normalised by the image (docs/keypoints.md); the
-    windows are training's, one clip per run of frames with or without the person (restart at the gap 5-6)."""
+    windows are training's, one clip per run of frames with or without the person (restart at the gap 5-6;
+    causal: the frames 0-1 before joint 2 is first seen are a gap too)."""
     from drpose.inference import fill_missing, normalize_for_model
     from drpose.lit.loading import load_drpose
     from drpose.settings import SamplerSettings
 
     ckpt = causal_tcn if causal else centred_tcn
-    xy, conf = sequence()
+    xy, conf = sequence(unseen=True)
     out = run(tmp_path, ckpt, xy, conf, "framing=image")
     filled = fill_missing(np.nan_to_num(xy), conf, causal=causal)
     x = normalize_for_model(filled.xy, WIDTH, HEIGHT)  # (N, 17, 2)
     module, _ = load_drpose(ckpt)
     assert module.predictor.receptive_field == 9 and module.predictor.causal == causal
-    windows = torch.as_tensor(offline_windows(x, ~filled.missing.all(axis=1), 9, causal))  # (N, 9, 17, 2)
+    present = ~filled.missing.all(axis=1) & (np.arange(N) >= 2 if causal else True)  # (N,)
+    windows = torch.as_tensor(offline_windows(x, present, 9, causal))  # (N, 9, 17, 2)
     with torch.no_grad():
         pred = module.conditioning(windows)
         batch = {"pose_2d": torch.as_tensor(x), "index": torch.arange(N)}
@@ -155,7 +161,7 @@ def test_predict_equals_an_offline_evaluation_of_the_same_windows(tmp_path, caus
         hyps, _ = module.hypotheses(batch, pred.y_bar, pred.y_bar_flipped, **kw)  # (N, 2, 17, 3)
     np.testing.assert_allclose(out["initial"], pred.initial.numpy() * 1000, atol=1e-3)
     np.testing.assert_allclose(out["hypotheses"], hyps.numpy() * 1000, atol=1e-3)
-    assert out["valid"].tolist() == [i not in (5, 6) for i in range(N)]
+    assert out["valid"].tolist() == [i not in ((0, 1, 5, 6) if causal else (5, 6)) for i in range(N)]
 
 
 def test_centred_windows_restart_at_a_gap_and_keep_every_frame(tmp_path, centred_tcn):

@@ -21,7 +21,8 @@ or a crop around a small person: :mod:`drpose.inference.framing`). Detector inpu
 A single-frame checkpoint lifts each frame alone; a temporal one (``predictor=tcn``) lifts each frame from
 its window of the followed person's normalised 2D, built as training builds them (edge frames repeated):
 a frame without the person ends the window's run (restart, no window reaches across a gap; the gap's
-frames are a run of their own over their filled keypoints). The refiner is per frame either way, and
+frames are a run of their own over their filled keypoints; with ``causal=true`` so are the first frames
+where some joint has not been seen yet). The refiner is per frame either way, and
 there is one output entry per input frame. ``causal=true`` (implied by a causal temporal checkpoint,
 refused with a centred one) reads no future frame anywhere: missing joints hold their last seen value,
 the framing's median is trailing and ``smooth=val`` needs a causal stored smoother
@@ -197,11 +198,13 @@ def predict(cfg: DictConfig) -> tuple[dict[str, np.ndarray], dict[str, float]]:
         filled = fill_absent_frames(inp.xy, inp.conf, inp.detections.detected, threshold=cfg.conf_threshold,
                                     max_missing_share=cfg.max_missing_share, causal=causal)
         filled.valid[inp.detections.damaged] = False  # decoded only in part (docs/keypoints.md, "Damaged ...")
-        absent = ~inp.detections.detected  # (N,)
+        gaps = ~inp.detections.detected  # (N,) frames that break the windows: no person
     else:
         filled = fill_missing(inp.xy, inp.conf, threshold=cfg.conf_threshold, max_missing_share=cfg.max_missing_share,
                               causal=causal)
-        absent = filled.missing.all(axis=1)  # (N,) no joint of the person
+        gaps = filled.missing.all(axis=1)  # (N,) frames that break the windows: no joint of the person
+        if causal:  # or a joint not seen so far: it holds nothing (its input, 0 px), kept out of later windows
+            gaps |= ~np.logical_or.accumulate(~filled.missing, axis=0).all(axis=1)
     n = len(inp.xy)
     if (~filled.valid).any():
         log.warning("%d of %d frames have no person, too many missing joints or damaged data: predicted but "
@@ -210,7 +213,7 @@ def predict(cfg: DictConfig) -> tuple[dict[str, np.ndarray], dict[str, float]]:
     dev = torch.device(cfg.device)
     framing = frame_people(filled.xy, inp, cfg, causal)
     x = torch.as_tensor(framing.to_model(filled.xy), device=dev)  # (N, 17, 2)
-    frames = predictor_frames(module.predictor, x, absent, causal)  # (N, 17, 2), or windows (N, RF, 17, 2)
+    frames = predictor_frames(module.predictor, x, gaps, causal)  # (N, 17, 2), or windows (N, RF, 17, 2)
     camera = torch.as_tensor(camera_vectors(inp, cfg, framing), device=dev)  # (N, 9)
     w = ~filled.missing
     w[~w.any(axis=1)] = True  # no joint of its own: the root follows the filled (interpolated or held) keypoints

@@ -5,8 +5,9 @@ A temporal predictor (``predictor=tcn``) gets, for every frame, the receptive fi
 person's normalised 2D around it (its centre) or, causal, ending at it, built by :mod:`drpose.data.windows`
 as training builds them: the frames of one run, the run's edge frame repeated where a window runs past its
 ends. A frame without the person ends a run (restart): no window reaches across a gap of absent frames, and
-each gap is a run of its own over the absent frames' filled keypoints (flagged ``valid=False``). The windows
-of a causal checkpoint hold the frame and earlier frames only (docs/keypoints.md, "Temporal checkpoints").
+each gap is a run of its own over the absent frames' filled keypoints (flagged ``valid=False``); causal, so
+are the first frames where a joint has not been seen yet. The windows of a causal checkpoint hold the frame
+and earlier frames only (docs/keypoints.md, "Temporal checkpoints").
 """
 
 from __future__ import annotations
@@ -38,13 +39,14 @@ def causal_mode(option: bool | None, predictor: nn.Module, path: Path) -> bool:
     return own
 
 
-def predictor_frames(predictor: nn.Module, x: torch.Tensor, absent: np.ndarray,
+def predictor_frames(predictor: nn.Module, x: torch.Tensor, gaps: np.ndarray,
                      causal: bool) -> torch.Tensor | WindowView:
     """What the predictor reads of frames ``x`` (N, 17, 2): ``x`` itself, or for a temporal predictor a
-    :class:`WindowView` whose slice ``[a:b]`` is (b - a, RF, 17, 2), runs broken where ``absent`` (N,) changes."""
+    :class:`WindowView` whose slice ``[a:b]`` is (b - a, RF, 17, 2), runs broken where ``gaps`` (N,) (frames
+    without the person) changes."""
     if not getattr(predictor, "temporal", False):
         return x
-    rows = run_windows(np.asarray(absent, dtype=bool), int(predictor.receptive_field), causal)  # (N, RF)
+    rows = run_windows(np.asarray(gaps, dtype=bool), int(predictor.receptive_field), causal)  # (N, RF)
     return WindowView(x, torch.as_tensor(rows, device=x.device))
 
 
