@@ -46,15 +46,15 @@ def run_entry(module: str, tmp_path: Path, monkeypatch, capsys, *overrides: str)
 
 @pytest.fixture
 def fake_ckpt(tmp_path) -> Path:
-    """A file at the checkpoint path: input errors come before the model is read."""
+    """A file at the checkpoint path that is no checkpoint."""
     path = tmp_path / "model.ckpt"
     path.write_bytes(b"not a checkpoint")
     return path
 
 
-def test_predict_keypoint_file_mistakes(tmp_path, monkeypatch, capsys, fake_ckpt):
-    def predict(*overrides):
-        return run_entry("predict", tmp_path, monkeypatch, capsys, f"ckpt_path={fake_ckpt}", *overrides)
+def test_predict_keypoint_file_mistakes(tmp_path, monkeypatch, capsys, tiny_refiner_ckpt):
+    def predict(*overrides):  # the checkpoint is read first (before the detector would run), then the input
+        return run_entry("predict", tmp_path, monkeypatch, capsys, f"ckpt_path={tiny_refiner_ckpt}", *overrides)
 
     missing = tmp_path / "nowhere.json"
     one_error_line(predict(f"input={missing}"), str(missing))
@@ -67,21 +67,21 @@ def test_predict_keypoint_file_mistakes(tmp_path, monkeypatch, capsys, fake_ckpt
     one_error_line(predict(f"input={bare}", "width=640", "height=480"), str(bare), "layout=")
 
 
-def test_predict_checkpoint_and_option_mistakes(tmp_path, monkeypatch, capsys, fake_ckpt):
+def test_predict_checkpoint_and_option_mistakes(tmp_path, monkeypatch, capsys, fake_ckpt, tiny_refiner_ckpt):
     kp = tmp_path / "kp.npz"
     np.savez(kp, keypoints=np.zeros((2, 17, 2)), layout="h36m17", width=640, height=480)
     gone = tmp_path / "no.ckpt"
     one_error_line(run_entry("predict", tmp_path, monkeypatch, capsys, f"input={kp}", f"ckpt_path={gone}"), str(gone))
     one_error_line(run_entry("predict", tmp_path, monkeypatch, capsys, f"input={kp}", f"ckpt_path={fake_ckpt}"),
                    "cannot read checkpoint", str(fake_ckpt))
-    one_error_line(run_entry("predict", tmp_path, monkeypatch, capsys, f"ckpt_path={fake_ckpt}"), "input=")
+    one_error_line(run_entry("predict", tmp_path, monkeypatch, capsys, f"ckpt_path={tiny_refiner_ckpt}"), "input=")
 
 
-def test_predict_without_the_detector_environment(tmp_path, monkeypatch, capsys, fake_ckpt):
+def test_predict_without_the_detector_environment(tmp_path, monkeypatch, capsys, tiny_refiner_ckpt):
     image = tmp_path / "photo.jpg"
     image.write_bytes(b"\xff\xd8 never decoded: the environment check comes first")
     env = tmp_path / "no-env" / "bin" / "python"
-    err = run_entry("predict", tmp_path, monkeypatch, capsys, f"input={image}", f"ckpt_path={fake_ckpt}",
+    err = run_entry("predict", tmp_path, monkeypatch, capsys, f"input={image}", f"ckpt_path={tiny_refiner_ckpt}",
                     f"detector.python={env}")
     one_error_line(err, "make install-detector", str(env))
 
@@ -158,12 +158,13 @@ def test_through_hydra_main_a_bug_keeps_its_traceback(tmp_path):
 
 
 def test_predict_script_prints_one_line(tmp_path):
-    """The real ``python predict.py`` of the checkout: exactly one stderr line, exit code 2."""
+    """The real ``python predict.py`` of the checkout: exactly one stderr line, exit code 2 (the checkpoint,
+    read before the input, is not one)."""
     missing = tmp_path / "clip.mp4"
     proc = run_cli(tmp_path, [str(REPO / "predict.py"), f"input={missing}", f"ckpt_path={REPO / 'README.md'}",
                               f"hydra.run.dir={tmp_path / 'run'}"])
     assert proc.returncode == USER_ERROR_EXIT and "Traceback" not in proc.stdout + proc.stderr
-    one_error_line(proc.stderr, str(missing))
+    one_error_line(proc.stderr, "cannot read checkpoint", str(REPO / "README.md"))
 
 
 def cli_error(tmp_path: Path, *argv: str | Path) -> str:

@@ -192,3 +192,16 @@ def test_short_sequence_and_causal_option_mistakes(tmp_path, causal_tcn, centred
     centred_smoother = with_smoother(tmp_path, causal_tcn, CENTRED_SAVGOL)
     with pytest.raises(UserError, match=r"smooth=val with causal=true: the stored smoother \(savgol\)"):
         run(tmp_path / "c", centred_smoother, xy, conf, "smooth=val")
+
+
+def test_a_causal_mismatch_fails_before_the_detector(tmp_path, causal_tcn):
+    """A video with causal=false on a causal checkpoint: the checkpoint's error, not the detector's (here
+    the detector environment is missing, which would fail as soon as detection started)."""
+    from drpose.cli.predict import predict
+
+    video = tmp_path / "clip.mp4"
+    video.write_bytes(b"never decoded")
+    cfg = compose("predict", tmp_path, [f"input={video}", f"ckpt_path={causal_tcn}", "causal=false",
+                                        f"detector.python={tmp_path / 'no-env' / 'bin' / 'python'}"])
+    with pytest.raises(UserError, match="causal=false: .* is a causal temporal predictor"):
+        predict(cfg)

@@ -187,11 +187,11 @@ def stored_smoother(cfg: DictConfig, ckpt: Any, fps: float, causal: bool) -> dic
 def predict(cfg: DictConfig) -> tuple[dict[str, np.ndarray], dict[str, float]]:
     """The output arrays (module docstring) and the seconds spent per stage."""
     sampler = SamplerSettings.from_config(cfg.sampler)
-    path = resolve_checkpoint(cfg.ckpt_path)  # a wrong path fails before the detector runs
-    inp = read_inputs(cfg)
+    path = resolve_checkpoint(cfg.ckpt_path)  # a wrong path, a bad file or a causal mismatch fails before the detector
     ckpt = read_checkpoint(path)
     module, _ = load_drpose(ckpt)
     causal = causal_mode(cfg.causal, module.predictor, path)
+    inp = read_inputs(cfg)
     smoother = stored_smoother(cfg, ckpt, inp.fps, causal)  # checked before the lifting
     module = module.to(cfg.device)
     if inp.detections is not None:  # BlazePose places hidden joints too: only frames without a person are filled
