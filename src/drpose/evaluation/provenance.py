@@ -54,6 +54,21 @@ def cpu_model(cpuinfo: Path = Path("/proc/cpuinfo")) -> str:
     return platform.processor() or platform.machine() or "unknown"
 
 
+def cpu_id(cpuinfo: Path = Path("/proc/cpuinfo")) -> str:
+    """The first CPU's family, model and stepping ("family 25 model 1 stepping 1"): a virtual machine may name
+    two generations alike ("AMD EPYC"); empty where /proc/cpuinfo does not say."""
+    try:
+        first = cpuinfo.read_text().split("\n\n", 1)[0].splitlines()
+    except OSError:
+        return ""
+    fields = dict(line.split(":", 1) for line in first if ":" in line)
+    fields = {k.strip(): v.strip() for k, v in fields.items()}
+    return " ".join(f"{k.split()[-1]} {fields[k]}" for k in ("cpu family", "model", "stepping") if k in fields)
+
+
 def provenance(datamodule: Any) -> dict[str, Any]:
-    return {**git_state(conf_dir().parent), "torch": torch.__version__, "cpu": cpu_model(),
-            "threads": torch.get_num_threads(), "data_files": data_files(datamodule)}
+    """The commit, torch, the CPU (name, family/model/stepping and the vector kernels torch dispatches to:
+    reruns are bit-identical only when these and the thread count agree) and the data files' SHA-256."""
+    return {**git_state(conf_dir().parent), "torch": torch.__version__, "cpu": cpu_model(), "cpu_id": cpu_id(),
+            "cpu_capability": torch.backends.cpu.get_cpu_capability(), "threads": torch.get_num_threads(),
+            "data_files": data_files(datamodule)}
