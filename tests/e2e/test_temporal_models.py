@@ -90,6 +90,12 @@ def test_windows_must_fit_the_predictor() -> None:
         check_windows(model, 27, True)
     with pytest.raises(UserError, match="set data.window"):
         predictor_input(model, {"pose_2d": torch.zeros(2, NUM_JOINTS, 2)})
+    with pytest.raises(ValueError, match="a window of 9 frames for a receptive field of 27"):
+        model(torch.zeros(1, 9, NUM_JOINTS, 2))
+    with pytest.raises(ValueError, match=r"x expected shape \(B, T, 17, 2\)"):
+        model(torch.zeros(1, 27, NUM_JOINTS * 2))
+    with pytest.raises(ValueError, match="filter_widths must be odd and positive"):
+        tcn(widths=(3, 2))
 
 
 def test_stage_one_trains_on_windows_and_caches_by_slices() -> None:

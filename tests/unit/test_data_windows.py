@@ -172,3 +172,15 @@ def test_synthetic_data_takes_windows(tmp_path) -> None:
     assert rows["pose_2d_window"].shape[1:] == (5, 17, 2)
     torch.testing.assert_close(rows["pose_2d_window"][:, -1], rows["pose_2d"])  # causal: own frame last
     assert rows["frame"].min() == 0 and (rows["view"] >= 0).all()
+
+
+def test_run_windows_and_frame_windows_refuse_bad_shapes() -> None:
+    from drpose.data.windows import FrameWindows, run_windows
+
+    with pytest.raises(ValueError, match=r"one run id per frame \(N,\), got shape \(2, 2\)"):
+        run_windows(np.zeros((2, 2)), 3, False)
+    assert run_windows(np.zeros(0), 5, True).shape == (0, 5)  # no frames: no windows, each of 5 frames
+    with pytest.raises(ValueError, match=r"expected frames_2d \(M, J, 2\) and rows \(N, T\)"):
+        FrameWindows(np.zeros((4, 17, 2)), np.zeros(3, np.int64), False)
+    with pytest.raises(ValueError, match="a window row points outside frames_2d"):
+        FrameWindows(np.zeros((4, 17, 2)), np.array([[2, 3, 4]]), False)
