@@ -160,3 +160,22 @@ def test_stage_two_recomputes_the_predictor_for_augmented_rows(cmu_dir):
     torch.testing.assert_close(batch["y_bar"], expected, rtol=1e-5, atol=1e-6)
     torch.testing.assert_close(batch["y_bar"][~fresh], cached, rtol=0, atol=0)  # the cache kept elsewhere
     assert torch.isfinite(batch["initial"]).all() and torch.isfinite(batch["y_bar_flipped"]).all()
+
+
+def test_augmentation_refuses_windows_workers_and_bad_magnitudes(cmu_dir):
+    import pytest
+
+    from drpose.data.validation import PoseDataError
+
+    with pytest.raises(PoseDataError, match=r"augment.p=0.5 with data.window=3"):
+        CMUDataModule(root=cmu_dir, train_subjects=SUBJECTS, val_subjects=["CMU49"], window=3, augment={"p": 0.5})
+    dm = CMUDataModule(root=cmu_dir, train_subjects=SUBJECTS, val_subjects=["CMU49"], stride=STRIDE, num_workers=2,
+                       augment={"p": 0.5, "yaw": {"enabled": True}})
+    with pytest.raises(PoseDataError, match=r"augment.p=0.5 needs data.num_workers=0: .*\(found data.num_workers=2\)"):
+        dm.dataset("train")
+    with pytest.raises(PoseDataError, match=r"^augment.yaw.max_deg: expected a number, found .wide.$"):
+        _module(cmu_dir, p=0.5, yaw={"enabled": True, "max_deg": "wide"})
+    with pytest.raises(PoseDataError, match=r"^augment.bone_length.enabled: expected true or false, found 1$"):
+        _module(cmu_dir, p=0.5, bone_length={"enabled": 1})
+    with pytest.raises(PoseDataError, match=r"^augment.distance.range: expected a list of numbers, found \(0.8, 'x'\)$"):
+        _module(cmu_dir, p=0.5, distance={"enabled": True, "range": [0.8, "x"]})

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from drpose.prepare import cli
-from drpose.prepare.mpi3dhp import read_annotations
+from drpose.prepare.mpi3dhp import convert_test_set, read_annotations
 from drpose.protocols import MPI3DHP_SEQUENCES as SEQUENCES
 
 from helpers import exit_code
@@ -100,6 +100,12 @@ def test_errors_name_file_dataset_and_shape(test_set, tmp_path: Path, capsys: py
     (tmp_path / "d" / "annot_data.mat").write_bytes(b"MATLAB 5.0 MAT-file")
     with pytest.raises(ValueError, match=r"not an HDF5 file \(the release's annot_data.mat is MATLAB v7.3"):
         read_annotations(tmp_path / "d" / "annot_data.mat")
+    with pytest.raises(FileNotFoundError, match="annotation file not found: .*nowhere.mat"):
+        read_annotations(tmp_path / "nowhere.mat")
+    with pytest.raises(ValueError, match="annotation_3d must be one of"):
+        read_annotations(tmp_path / "a" / "annot_data.mat", "annot9")
+    with pytest.raises(FileNotFoundError, match="3DHP test-set folder not found"):
+        convert_test_set(tmp_path / "no_folder")
     (root / "TS4" / "annot_data.mat").unlink()
     assert exit_code(cli.main, ["3dhp", "--source", str(root), "--output", str(tmp_path / "out")]) == 2  # a user mistake
     assert "missing TS4/annot_data.mat" in capsys.readouterr().err

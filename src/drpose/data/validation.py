@@ -7,9 +7,10 @@ All content problems raise :class:`PoseDataError` (a ``ValueError``); a missing 
 
 from __future__ import annotations
 
+import numbers
 import zipfile
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import fields
+from dataclasses import MISSING, fields
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -124,8 +125,27 @@ def check_finite(arr: np.ndarray, where: str, frames: np.ndarray | None = None) 
 T = TypeVar("T")
 
 
+def _kind_error(default: Any, value: Any) -> str | None:
+    """What ``value`` should have been, going by the field's default (None when it fits or the default is None)."""
+    if isinstance(default, bool):
+        return None if isinstance(value, (bool, np.bool_)) else "true or false"
+    if isinstance(default, numbers.Integral):
+        return None if isinstance(value, numbers.Integral) and not isinstance(value, (bool, np.bool_)) else "an integer"
+    if isinstance(default, numbers.Real):
+        return None if isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_)) else "a number"
+    if isinstance(default, str):
+        return None if isinstance(value, str) else "a string"
+    if isinstance(default, tuple):
+        if not isinstance(value, tuple):
+            return "a list"
+        inner = [_kind_error(default[0], v) for v in value] if default else []
+        return next((f"a list of {e}s" if e != "a number" else "a list of numbers" for e in inner if e), None)
+    return None
+
+
 def config_from_mapping(cls: type[T], values: Mapping[str, Any] | None, where: str) -> T:
-    """A config dataclass from a (Hydra) mapping; missing keys keep their defaults, lists become tuples."""
+    """A config dataclass from a (Hydra) mapping; missing keys keep their defaults, lists become tuples; a value
+    of another kind than its default (a string for a number, a number for a switch) is refused by name."""
     values = dict(values or {})
     known = [f.name for f in fields(cls)]
     unknown = sorted(set(values) - set(known))
@@ -134,6 +154,11 @@ def config_from_mapping(cls: type[T], values: Mapping[str, Any] | None, where: s
     as_tuples = {
         k: tuple(v) if isinstance(v, Sequence) and not isinstance(v, str) else v for k, v in values.items()
     }
+    defaults = {f.name: f.default for f in fields(cls) if f.default is not MISSING}
+    for key, value in as_tuples.items():
+        expected = _kind_error(defaults.get(key), value)
+        if expected:
+            raise PoseDataError(f"{where}.{key}: expected {expected}, found {value!r}")
     try:
         return cls(**as_tuples)
     except ValueError as err:
