@@ -99,6 +99,15 @@ def _swap_mask(rng: np.random.Generator, cams: int, frames: int, cfg: DetectorNo
     return np.cumsum(edges, axis=-1)[..., :frames] > 0
 
 
+def _exchange_limbs(poses: np.ndarray, swapped: np.ndarray) -> None:
+    """Exchange, in place, the left/right labels of limb pair i of ``poses`` (..., 17, 2) where
+    ``swapped[i]`` (a bool mask over the leading axes) is set."""
+    for (right, left), mask in zip(SWAP_LIMBS, swapped):
+        rows = poses[mask]  # (S, 17, 2), a copy
+        rows[:, list(right) + list(left)] = rows[:, list(left) + list(right)]
+        poses[mask] = rows
+
+
 def apply_detector_noise(
     pose_2d_px: np.ndarray, cfg: DetectorNoiseConfig, seed: int | np.random.Generator
 ) -> np.ndarray:
@@ -119,11 +128,7 @@ def apply_detector_noise(
     sigma = np.asarray(cfg.sigma_px, dtype=np.float64)[:, None]  # (17, 1)
 
     out = poses.astype(np.float64)  # a copy
-    for limb, swapped in zip(SWAP_LIMBS, _swap_mask(rng, cams, frames, cfg)):
-        right, left = list(limb[0]), list(limb[1])
-        rows = out[swapped]  # (S, 17, 2), a copy
-        rows[:, right + left] = rows[:, left + right]
-        out[swapped] = rows
+    _exchange_limbs(out, _swap_mask(rng, cams, frames, cfg))
 
     out += sigma * _ar1_noise(rng, (cams, frames, NUM_JOINTS, 2), cfg.frame_correlation)  # (C, N, 17, 2)
     gross = rng.random((cams, frames, NUM_JOINTS)) < cfg.p_outlier
@@ -158,12 +163,7 @@ def one_frame_noise(pose_2d_px: np.ndarray, cfg: DetectorNoiseConfig,
     covers = starts & (length > before)  # (k, hi)
 
     out = poses.copy()
-    for index, (right, left) in enumerate(SWAP_LIMBS):
-        swapped = (covers & (limb == index)).any(axis=1)  # (k,)
-        labels = list(right) + list(left)
-        rows = out[swapped]  # (S, 17, 2), a copy
-        rows[:, labels] = rows[:, list(left) + list(right)]
-        out[swapped] = rows
+    _exchange_limbs(out, np.stack([(covers & (limb == i)).any(axis=1) for i in range(limbs)]))  # (limbs, k)
     sigma = np.asarray(cfg.sigma_px, dtype=np.float64)[:, None]  # (17, 1)
     out += sigma * z[:, 0]  # (k, 17, 2) the stationary per-joint error
     gross = u[:, 3 * hi:] < cfg.p_outlier  # (k, 17)
