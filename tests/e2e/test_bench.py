@@ -88,9 +88,11 @@ def quick_result(tmp_path_factory) -> dict:
     out = tmp / "bench.json"
     threads = torch.get_num_threads()
     try:
-        # The compiled rows are left out here (tens of seconds of compile); tests/unit/test_compiled_sampler.py
-        # checks the compiled sampler against eager.
-        main(["--quick", "--threads", "1", "--no-compile", "--out", str(out), "--cache-dir", str(tmp / "cache")])
+        # Left out here: the compiled rows (tens of seconds of compile; tests/unit/test_compiled_sampler.py checks
+        # the compiled sampler against eager) and the export row (the ONNX export of the full-size networks, a
+        # minute; tests/e2e/test_export.py::test_bench_export_row runs it on small ones).
+        main(["--quick", "--threads", "1", "--no-compile", "--no-export", "--out", str(out),
+              "--cache-dir", str(tmp / "cache")])
     finally:
         torch.set_num_threads(threads)
     return json.loads(out.read_text())
@@ -128,16 +130,14 @@ def test_quick_run_layout(quick_result: dict) -> None:
     assert (e["H"], e["K"], e["poses"]) == (10, 10, 8) and _positive(e["poses_per_s"])
     fp32_h10k10 = next(s for s in r["sampling"] if (s["H"], s["K"]) == (10, 10))
     assert e["vs_sampling"] == pytest.approx(e["poses_per_s"] / fp32_h10k10["poses_per_s"])
-    x = r["export"]
-    assert x["batch"] == 2 and _positive(x["poses_per_s"]) and _positive(x["eager_poses_per_s"])
-    assert x["matches_eager"] and x["max_abs_diff_mm"] < 1e-3  # same seed, same noise: fp32 rounding only
+    assert r["export"] == {"skipped": "--no-export"}
     p = r["temporal"]
     assert (p["predictor"], p["receptive_field"], p["causal"], p["H"], p["frames"]) == ("tcn", 27, False, 1, 16)
     assert all(_positive(p[k]) for k in ("frames_per_s", "lifter_frames_per_s", "refiner_frames_per_s"))
     assert r["targets"]["temporal_frames_per_s"]["achieved"] == p["frames_per_s"]
     c = r["contended"]
     assert c["threads"]["one_thread"] == 1 and all(_positive(c[k + "_per_s"]) for k in c["threads"])
-    assert r["targets"]["export_max_abs_diff_mm"]["met"] is True
+    assert r["targets"]["export_max_abs_diff_mm"]["met"] is None  # not measured, so neither met nor missed
 
 
 def test_quick_run_identities(quick_result: dict) -> None:
@@ -228,7 +228,7 @@ def test_report_names_every_measurement(quick_result: dict) -> None:
     text = format_report(quick_result)
     for label in ("sampling H=10 K=10 B=4 flip fp32", "training B=32", "refiner pass sgct_prm", "predictor dcgct",
                   "naive refine_naive H=10 K=1", "scaling (batch 1)", "bf16 sampling H=10 K=10", "eval test loop H=10 K=10",
-                  "export (ONNX", "temporal (predict.py, tcn receptive field 27", "beside a busy", "peak memory",
+                  "export: --no-export", "temporal (predict.py, tcn receptive field 27", "beside a busy", "peak memory",
                   "top ops of one refiner pass"):
         assert label in text
 

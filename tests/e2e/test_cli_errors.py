@@ -1,7 +1,8 @@
 """A user mistake prints one ``error:`` line (the file and what to do) and exits 2; a bug keeps its traceback.
 
-Most cases call the Hydra entry points in this process (``sys.argv`` set as a shell would); two run real
-subprocesses to check the whole path, Hydra's own exception handling included.
+Most cases call the Hydra entry points in this process (``sys.argv`` set as a shell would); the overrides Hydra
+itself cannot apply, the real scripts and the --help of every command run in subprocesses, to check the whole
+path, Hydra's own exception handling included.
 """
 
 from __future__ import annotations
@@ -167,14 +168,9 @@ def test_predict_script_prints_one_line(tmp_path):
     one_error_line(proc.stderr, "cannot read checkpoint", str(REPO / "README.md"))
 
 
-def cli_error(tmp_path: Path, *argv: str | Path) -> str:
-    """``python argv...`` in a subprocess: exit code 2, nothing on stdout, one ``error:`` line on stderr."""
-    return cli_errors(tmp_path, argv)[0]
-
-
 def cli_errors(tmp_path: Path, *argvs: tuple[str | Path, ...]) -> list[str]:
-    """:func:`cli_error` of several command lines, run side by side (each subprocess spends most of its time
-    importing torch, Lightning and Hydra), in order."""
+    """``python argv...`` of several command lines in subprocesses, side by side (each spends most of its time
+    importing torch, Lightning and Hydra): each exits 2 with nothing on stdout; their stderr, in order."""
     from concurrent.futures import ThreadPoolExecutor
 
     with ThreadPoolExecutor(max_workers=3) as pool:
@@ -185,37 +181,35 @@ def cli_errors(tmp_path: Path, *argvs: tuple[str | Path, ...]) -> list[str]:
     return [proc.stderr for proc in procs]
 
 
-def test_train_config_mistakes_print_one_line(tmp_path):
-    run = f"hydra.run.dir={tmp_path / 'run'}"
-    nodata = tmp_path / "nodata"
+def test_train_config_mistakes_print_one_line(tmp_path, monkeypatch, capsys):
     (tmp_path / "empty").mkdir()  # a folder without the dataset's files: the first missing one is named
-    train = REPO / "train.py"
-    errors = cli_errors(tmp_path, (train, "data=cmu", f"data.root={nodata}", run),
-                        (train, "data=cmu", f"data.root={tmp_path / 'empty'}", run),
-                        (train, "data=cmu", "data.roots=/x", run), (train, "data=cmuu", run),
-                        (train, "calibration.spread=hyps", run))
-    one_error_line(errors[0], f"data.root={nodata} does not exist")
-    one_error_line(errors[1], "data.file_3d", str(tmp_path / "empty" / "data_3d_cmu.npz"))
-    # a key that is not in the config: Hydra's own error (several lines, exit 1) becomes one line with the keys
-    one_error_line(errors[2], "data.roots is not an option of data", " root, ", "skip_actions", "+data.roots=")
-    one_error_line(errors[3], "data/cmuu", "cmu", "synthetic")
-    one_error_line(errors[4], "calibration.spread=hyps", "'hypotheses'")
+    err = run_entry("train", tmp_path, monkeypatch, capsys, "data=cmu", f"data.root={tmp_path / 'empty'}")
+    one_error_line(err, "data.file_3d", str(tmp_path / "empty" / "data_3d_cmu.npz"))
+    one_error_line(run_entry("train", tmp_path, monkeypatch, capsys, "calibration.spread=hyps"),
+                   "calibration.spread=hyps", "'hypotheses'")
+    # Overrides Hydra itself cannot apply, in real subprocesses (Hydra's own exception handling): a key that
+    # is not in the config (Hydra's several lines, exit 1) becomes one line with the keys; an unknown option.
+    run, train = f"hydra.run.dir={tmp_path / 'run'}", REPO / "train.py"
+    errors = cli_errors(tmp_path, (train, "data=cmu", "data.roots=/x", run), (train, "data=cmuu", run))
+    one_error_line(errors[0], "data.roots is not an option of data", " root, ", "skip_actions", "+data.roots=")
+    one_error_line(errors[1], "data/cmuu", "cmu", "synthetic")
 
 
-def test_eval_config_mistakes_print_one_line(tmp_path, tiny_refiner_ckpt):
-    run = f"hydra.run.dir={tmp_path / 'run'}"
+def test_eval_config_mistakes_print_one_line(tmp_path, monkeypatch, capsys, tiny_refiner_ckpt):
     ckpt = f"ckpt_path={tiny_refiner_ckpt}"
     # data.* keys eval.py knows (data=from_ckpt) are listed; one of the checkpoint's dataset's other options
     # needs a "+", and an unknown one is named with that dataset's options
-    nodata = tmp_path / "nodata"
-    ev = REPO / "eval.py"
-    errors = cli_errors(tmp_path, (ev, ckpt, "data.bogus_key=1", run), (ev, ckpt, "+data.bogus_key=1", run),
-                        (ev, ckpt, "data=cmu", f"data.root={nodata}", run), (ev, ckpt, "eval.spread=flip", run))
-    one_error_line(errors[0], "data.bogus_key is not an option of data", "test_subjects", "+data.bogus_key=")
-    one_error_line(errors[1], "data.bogus_key is not an option of the checkpoint's dataset",
+    one_error_line(run_entry("eval", tmp_path, monkeypatch, capsys, ckpt, "+data.bogus_key=1"),
+                   "data.bogus_key is not an option of the checkpoint's dataset",
                    "drpose.data.synthetic.SyntheticDataModule", "motion_seed")
-    one_error_line(errors[2], f"data.root={nodata} does not exist")
-    one_error_line(errors[3], "eval.spread=flip", "hypotheses+flip")
+    nodata = tmp_path / "nodata"
+    one_error_line(run_entry("eval", tmp_path, monkeypatch, capsys, ckpt, "data=cmu", f"data.root={nodata}"),
+                   f"data.root={nodata} does not exist")
+    one_error_line(run_entry("eval", tmp_path, monkeypatch, capsys, ckpt, "eval.spread=flip"),
+                   "eval.spread=flip", "hypotheses+flip")
+    # Hydra cannot apply this one (not a key of the eval config): a real subprocess, as above
+    (error,) = cli_errors(tmp_path, (REPO / "eval.py", ckpt, "data.bogus_key=1", f"hydra.run.dir={tmp_path / 'run'}"))
+    one_error_line(error, "data.bogus_key is not an option of data", "test_subjects", "+data.bogus_key=")
 
 
 def test_prepare_mistakes_print_one_line(tmp_path):

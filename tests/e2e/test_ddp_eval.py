@@ -7,6 +7,7 @@ import math
 import os
 import subprocess
 import sys
+from concurrent.futures import ThreadPoolExecutor
 
 import pytest
 
@@ -15,15 +16,18 @@ from conftest import REPO
 
 def test_two_process_eval_matches_one(tmp_path, tiny_run):
     ckpt = tiny_run / "checkpoints" / "refiner" / "refiner.ckpt"
-    results = {}
-    for trainer in ("cpu", "ddp_sim"):
-        run = tmp_path / trainer
+
+    def run(trainer: str) -> dict:
+        folder = tmp_path / trainer
         cmd = [sys.executable, str(REPO / "eval.py"), f"ckpt_path={ckpt}", f"trainer={trainer}", "sampler.H=3",
-               "data.limit=37", "eval.figures=0", "trainer.enable_progress_bar=false", f"hydra.run.dir={run}"]
+               "data.limit=37", "eval.figures=0", "trainer.enable_progress_bar=false", f"hydra.run.dir={folder}"]
         proc = subprocess.run(cmd, env={**os.environ, "OMP_NUM_THREADS": "1"}, capture_output=True, text=True,
                               timeout=300)
         assert proc.returncode == 0, proc.stderr[-3000:]
-        results[trainer] = json.loads((run / "results.json").read_text())
+        return json.loads((folder / "results.json").read_text())
+
+    with ThreadPoolExecutor(max_workers=2) as pool:  # side by side: each spends most of its time importing
+        results = dict(zip(("cpu", "ddp_sim"), pool.map(run, ("cpu", "ddp_sim"))))
     one, two = results["cpu"], results["ddp_sim"]
     assert one["n_samples"] == two["n_samples"] == 37
     for key, value in one.items():

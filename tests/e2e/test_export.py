@@ -124,3 +124,18 @@ def test_export_refuses_the_paper_conditioning(tmp_path):
     save_checkpoint({"kind": "drpose", "cfg": cfg, "state_dict": module.state_dict()}, ckpt)
     with pytest.raises(UserError, match="refiner.condition=paper.*flip_mean"):
         export(compose("export", tmp_path, [f"ckpt_path={ckpt}", f"out_dir={tmp_path / 'onnx'}"]))
+
+
+def test_bench_export_row(exported):
+    """The benchmark's export row (drpose.bench.export_row) on the small networks: it exports, runs the graphs
+    in onnxruntime and times them in alternation with eager sampling; same seed, same noise: fp32 rounding only."""
+    from drpose.bench.export_row import MATCH_MM, bench_export
+    from drpose.bench.timing import paired_rates
+
+    module, _, _ = exported
+    timer = lambda fns, items: paired_rates(fns, items, torch.device("cpu"), 0.0)  # noqa: E731
+    row = bench_export(module, poses(3), torch.arange(3), H=2, K=3, timer=timer, threads=1)
+    assert (row["H"], row["K"], row["batch"], row["threads"]) == (2, 3, 3, 1)
+    assert row["max_abs_diff_mm"] < MATCH_MM and row["matches_eager"] is True
+    assert row["speedup_vs_eager"] == pytest.approx(row["poses_per_s"] / row["eager_poses_per_s"])
+    assert row["poses_per_s"] > 0 and row["eager_poses_per_s"] > 0 and row["export_seconds"] > 0

@@ -46,6 +46,9 @@ def reference(tmp_path_factory) -> dict[str, float]:
     return _metrics(tmp / "run")
 
 
+# make test-slow: in make test, the SIGKILL test below implies it (its killed run retrains stage 1 from the same
+# seed, and the resumed result must equal the reference to the last bit).
+@pytest.mark.slow
 def test_same_seed_gives_identical_metrics(tmp_path, reference):
     proc = _run(tmp_path, tmp_path / "run")
     assert proc.returncode == 0, proc.stderr[-3000:]

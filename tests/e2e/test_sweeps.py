@@ -9,6 +9,8 @@ import sys
 
 import pytest
 
+from drpose.reporting.sweep_tables import read_summary
+
 from conftest import REPO
 
 
@@ -29,7 +31,9 @@ def _sweep(tmp_path, ckpt: str, *grid: str) -> tuple[subprocess.CompletedProcess
     return proc, rows
 
 
-def test_eval_sweep_writes_summary(tmp_path, tiny_checkpoint):
+def test_eval_sweep_writes_summary_and_tables(tmp_path, tiny_checkpoint):
+    from drpose.reporting.sweep_tables import table5
+
     proc, rows = _sweep(tmp_path, tiny_checkpoint, "sampler.H=1,3", "sampler.K=1,2")
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert len(rows) == 4
@@ -44,6 +48,8 @@ def test_eval_sweep_writes_summary(tmp_path, tiny_checkpoint):
     h1 = [r for r in rows if r["sampler.H"] == "1"]
     for r in h1:
         assert float(r["p_agg/mpjpe"]) == pytest.approx(float(r["j_agg/mpjpe"]), abs=1e-9)
+    text = table5(read_summary(tmp_path / "sweep"))
+    assert "| Average (P-Agg) |" in text and "H=3, K=1" in text and "H=3, K=2" in text and "oracle" in text
 
 
 def test_failing_job_is_marked_and_others_kept(tmp_path, tiny_checkpoint):
@@ -52,19 +58,10 @@ def test_failing_job_is_marked_and_others_kept(tmp_path, tiny_checkpoint):
     by_h = {r["sampler.H"]: r for r in rows}
     assert by_h["2"]["status"] == "completed" and float(by_h["2"]["j_agg/mpjpe"]) > 0  # ...keeps the good job
     assert by_h["0"]["status"] == "failed" and "H" in by_h["0"]["error"]
-
-
-def test_tables_from_summary(tmp_path, tiny_checkpoint):
-    from drpose.reporting.sweep_tables import read_summary, table5
-
-    proc, _ = _sweep(tmp_path, tiny_checkpoint, "sampler.H=1,2", "sampler.K=1")
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    text = table5(read_summary(tmp_path / "sweep"))
-    assert "| Average (P-Agg) |" in text and "H=2, K=1" in text and "oracle" in text
     # A second sweep into the same folder: its summary holds its own job; the earlier jobs are moved aside.
     again, rows = _sweep(tmp_path, tiny_checkpoint, "sampler.H=3", "sampler.K=1")
     assert again.returncode == 0, again.stderr[-3000:]
     assert [r["sampler.H"] for r in rows] == ["3"]
     (earlier,) = (tmp_path / "sweep").glob("earlier_*")
-    assert sorted(r["sampler.H"] for r in read_summary(earlier)) == ["1", "2"]
+    assert sorted(r["sampler.H"] for r in read_summary(earlier)) == ["0", "2"]
     assert len([d for d in earlier.iterdir() if d.is_dir()]) == 2

@@ -29,10 +29,10 @@ from typing import Any, TypeVar
 
 from omegaconf import DictConfig
 
-from drpose.cli.config_checks import check_overrides, check_run_config
 from drpose.errors import DIVERGED_EXIT, USER_ERROR_EXIT, USER_ERRORS, TrainingDiverged, UserError, one_line
-from drpose.lit.trainer import is_multirun
-from drpose.threads import configure_threads
+
+# torch, Lightning and the config checks are imported where they are used, not here: every command imports
+# this module, and the commands that need no torch (drpose-prepare, the table modules) answer at once.
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -68,11 +68,16 @@ def reports_user_errors(func: F) -> F:
     def wrapper(*args: Any, **kwargs: Any) -> Any:
         try:
             if args and isinstance(args[0], DictConfig):
+                from drpose.cli.config_checks import check_run_config
+                from drpose.threads import configure_threads
+
                 _HeldStderr.release()
                 configure_threads(args[0].get("threads", "auto"))  # before any torch work
                 check_run_config(args[0])
             return func(*args, **kwargs)
         except (*USER_ERRORS, TrainingDiverged) as err:
+            from drpose.lit.trainer import is_multirun
+
             if is_multirun():  # a sweep job: Hydra marks it failed and runs the others (summary.csv)
                 print(f"error: {one_line(err)}", file=sys.stderr, flush=True)
                 raise
@@ -95,6 +100,8 @@ def reports_override_errors(config_name: str) -> Callable[[F], F]:
             except SystemExit as exit_:
                 held = _HeldStderr.release()
                 if held and exit_.code not in (0, None):  # Hydra failed before the task function started
+                    from drpose.cli.config_checks import check_overrides
+
                     try:
                         check_overrides(config_name, sys.argv[1:])
                     except UserError as err:
