@@ -44,8 +44,11 @@ lint:
 # end to end; what trains shares one tiny trained run, copied per test), tests/fuzz/ (property tests of every
 # reader on mutated files). `make test` runs all three without the slow ones. pytest exits 5 when it collected
 # no test: for `test` that is a broken set-up (fail loudly); for `test-slow` it only means there is none.
+# TEST_WORKERS pytest-xdist workers (2: the 2-core CI machine; many e2e tests spend most of their time in
+# single-threaded subprocess start-ups); TEST_WORKERS=0 runs everything in one process.
+TEST_WORKERS ?= 2
 test:
-	@$(PYTEST) -q -m "not slow and not cuda" -p no:cacheprovider --durations=15; rc=$$?; \
+	@$(PYTEST) -q -m "not slow and not cuda" -p no:cacheprovider -n $(TEST_WORKERS) --durations=15; rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "make test: pytest collected no tests (exit 5)"; exit 1; fi; exit $$rc
 
 test-unit:

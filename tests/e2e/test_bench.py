@@ -90,9 +90,10 @@ def quick_result(tmp_path_factory) -> dict:
     try:
         # Left out here: the compiled rows (tens of seconds of compile; tests/unit/test_compiled_sampler.py checks
         # the compiled sampler against eager) and the export row (the ONNX export of the full-size networks, a
-        # minute; tests/e2e/test_export.py::test_bench_export_row runs it on small ones).
-        main(["--quick", "--threads", "1", "--no-compile", "--no-export", "--out", str(out),
-              "--cache-dir", str(tmp / "cache")])
+        # minute; tests/e2e/test_export.py checks the exported sampler against eager). The bf16, eval and
+        # contended rows at H=2, K=2 (the full run's 10 x 10 in bf16 is slow where the CPU has no bf16 units).
+        main(["--quick", "--threads", "1", "--no-compile", "--no-export", "--bf16-hk", "2x2", "--contended-hk", "2x2",
+              "--out", str(out), "--cache-dir", str(tmp / "cache")])
     finally:
         torch.set_num_threads(threads)
     return json.loads(out.read_text())
@@ -123,13 +124,12 @@ def test_quick_run_layout(quick_result: dict) -> None:
     assert _positive(b["poses_per_s"]) and _positive(b["mpjpe_fp32"]) and _positive(b["mpjpe_bf16"])
     assert b["delta_mm"] == pytest.approx(b["mpjpe_bf16"] - b["mpjpe_fp32"])
     assert r["refiner_profile"] and all(_positive(e["self_ms"]) for e in r["refiner_profile"][:3])
-    assert (b["H"], b["K"]) == (10, 10) and b["compile"] is False and b["test_poses"] == 8
+    assert (b["H"], b["K"]) == (2, 2) and b["compile"] is False and b["test_poses"] == 8
     assert b["speedup"] == pytest.approx(b["poses_per_s"] / b["poses_per_s_fp32"])
     assert "data=synthetic" in b["poses"] and r["settings"]["data"] == "synthetic"
     e = r["eval"]
-    assert (e["H"], e["K"], e["poses"]) == (10, 10, 8) and _positive(e["poses_per_s"])
-    fp32_h10k10 = next(s for s in r["sampling"] if (s["H"], s["K"]) == (10, 10))
-    assert e["vs_sampling"] == pytest.approx(e["poses_per_s"] / fp32_h10k10["poses_per_s"])
+    assert (e["H"], e["K"], e["poses"]) == (2, 2, 8) and _positive(e["poses_per_s"])
+    assert e["vs_sampling"] == pytest.approx(e["poses_per_s"] / b["poses_per_s_fp32"])  # fp32 sampling, same H, K
     assert r["export"] == {"skipped": "--no-export"}
     p = r["temporal"]
     assert (p["predictor"], p["receptive_field"], p["causal"], p["H"], p["frames"]) == ("tcn", 27, False, 1, 16)
@@ -227,7 +227,7 @@ def test_round2_targets_compare_in_the_stated_direction() -> None:
 def test_report_names_every_measurement(quick_result: dict) -> None:
     text = format_report(quick_result)
     for label in ("sampling H=10 K=10 B=4 flip fp32", "training B=32", "refiner pass sgct_prm", "predictor dcgct",
-                  "naive refine_naive H=10 K=1", "scaling (batch 1)", "bf16 sampling H=10 K=10", "eval test loop H=10 K=10",
+                  "naive refine_naive H=10 K=1", "scaling (batch 1)", "bf16 sampling H=2 K=2", "eval test loop H=2 K=2",
                   "export: --no-export", "temporal (predict.py, tcn receptive field 27", "beside a busy", "peak memory",
                   "top ops of one refiner pass"):
         assert label in text

@@ -104,7 +104,11 @@ def test_eval_train_and_prepare_mistakes(tmp_path, monkeypatch, capsys, fake_ckp
     for argv, *named in ((["check", str(tmp_path / "absent")], str(tmp_path / "absent")),
                          (["h36m", "--source", str(tmp_path / "no_h36m"), "--output", str(tmp_path / "out")],
                           str(tmp_path / "no_h36m")),
-                         (["mocap", str(bvh), "--output", str(tmp_path / "out.npz")], str(bvh), "line 3")):
+                         (["mocap", str(bvh), "--output", str(tmp_path / "out.npz")], str(bvh), "line 3"),
+                         (["mocap", str(tmp_path / "walk2.bvh"), "--output", str(tmp_path / "out.npz")],
+                          str(tmp_path / "walk2.bvh")),
+                         (["3dhp", "--source", str(tmp_path / "no_3dhp"), "--output", str(tmp_path / "out")],
+                          str(tmp_path / "no_3dhp"))):
         with pytest.raises(SystemExit) as exit_info:  # the sub-commands share the commands' one error path
             prepare(argv)
         assert exit_info.value.code == USER_ERROR_EXIT
@@ -213,19 +217,16 @@ def test_eval_config_mistakes_print_one_line(tmp_path, monkeypatch, capsys, tiny
 
 
 def test_prepare_mistakes_print_one_line(tmp_path):
+    """drpose-prepare in real subprocesses: a sub-command's own mistake (the other sub-commands' are checked in
+    this process above) and argparse's, which prints two lines (usage + error) of its own."""
     absent = tmp_path / "absent"
     prep = ("-m", "drpose.prepare.cli")
-    errors = cli_errors(tmp_path, (*prep, "check", absent), (*prep, "mocap", tmp_path / "walk.bvh", "--output",
-                                                              tmp_path / "out.npz"),
-                        (*prep, "3dhp", "--source", absent, "--output", tmp_path / "out"), (*prep, "bogus"), prep,
-                        (*prep, "mocap"))
+    errors = cli_errors(tmp_path, (*prep, "check", absent), (*prep, "bogus"), prep, (*prep, "mocap"))
     one_error_line(errors[0], str(absent))
-    one_error_line(errors[1], str(tmp_path / "walk.bvh"))
-    one_error_line(errors[2], str(absent))
-    # argparse's own mistakes (two lines: usage + error) are one line too, pointing to --help
-    one_error_line(errors[3], "invalid choice: 'bogus'", "--help")
-    one_error_line(errors[4], "required: command")
-    one_error_line(errors[5], "drpose-prepare mocap", "required")
+    # argparse's own mistakes are one line too, pointing to --help
+    one_error_line(errors[1], "invalid choice: 'bogus'", "--help")
+    one_error_line(errors[2], "required: command")
+    one_error_line(errors[3], "drpose-prepare mocap", "required")
 
 
 def test_every_documented_command_answers_help(tmp_path):

@@ -173,12 +173,12 @@ def test_at_most_eight_loose_modules_and_none_over_400_lines() -> None:
 
 
 def test_commands_without_torch_do_not_import_it() -> None:
-    """drpose-prepare and the table modules need no torch: their --help and their work start at once (torch,
-    Lightning and the config checks cost seconds of imports). Checked in a fresh interpreter."""
+    """The one error path and the table modules need no torch: the tables' --help and their work start at once
+    (torch, Lightning and the config checks cost seconds of imports). Checked in a fresh interpreter."""
     import subprocess
     import sys
 
-    modules = ("drpose.prepare.cli", "drpose.reporting.sweep_tables", "drpose.reporting.cmu_tables")
+    modules = ("drpose.cli.user_errors", "drpose.reporting.sweep_tables", "drpose.reporting.cmu_tables")
     code = (f"import sys; import {', '.join(modules)}; "
             "print(sorted(m for m in ('torch', 'lightning', 'torchmetrics') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout

@@ -32,7 +32,7 @@ from omegaconf import DictConfig
 from drpose.errors import DIVERGED_EXIT, USER_ERROR_EXIT, USER_ERRORS, TrainingDiverged, UserError, one_line
 
 # torch, Lightning and the config checks are imported where they are used, not here: every command imports
-# this module, and the commands that need no torch (drpose-prepare, the table modules) answer at once.
+# this module, and the commands that need no torch (the table modules) answer at once.
 
 F = TypeVar("F", bound=Callable[..., Any])
 
