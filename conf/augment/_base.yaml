@@ -3,6 +3,7 @@
 # Every part is a switch with its magnitude; the options (none, all) include this with
 # `defaults: [_base, _self_]`. Not an option by itself.
 p: 0.0
+stages: [predictor, refiner]   # the training stages whose rows are augmented ([refiner]: the predictor trains on the data as it is)
 bone_length:          # body shape: every bone group scaled per clip, left/right alike, joint angles kept
   enabled: false
   range: 0.2          # scale ~ U[1 - range, 1 + range] per group (hip, thigh, shin, spine, ..., forearm)

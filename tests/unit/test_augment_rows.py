@@ -6,10 +6,12 @@ predictor's outputs for augmented rows."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import torch
 
 from drpose.data.augment import BONE_GROUPS
 from drpose.data.cmu import CMUDataModule
+from drpose.data.validation import PoseDataError
 from drpose.geometry.cameras import image_coordinates
 from drpose.geometry.skeleton import BONES
 
@@ -135,6 +137,28 @@ def test_evaluation_never_augments(cmu_dir):
             torch.testing.assert_close(got[key], want[key], rtol=0, atol=0)
     train = next(iter(dm.train_dataloader()))
     assert train["augmented"].all()
+
+
+def test_augment_stages_names_the_stages_whose_rows_are_augmented(cmu_dir):
+    """augment.stages=[refiner]: the predictor stage's batches are the data as it is, the refiner's augmented,
+    with the draws of a run that augments both (one augmenter, seeded by seed, epoch and row)."""
+    only_refiner = _module(cmu_dir, "detector", p=1.0, stages=["refiner"], yaw={"enabled": True})
+    both = _module(cmu_dir, "detector", p=1.0, yaw={"enabled": True})
+    plain = _module(cmu_dir, "detector")
+    rows = list(range(32))
+    only_refiner.train_stage("predictor")
+    got, want = only_refiner.dataset("train").__getitems__(rows), plain.dataset("train").__getitems__(rows)
+    assert "augmented" not in got
+    for key in want:
+        torch.testing.assert_close(got[key], want[key], rtol=0, atol=0)
+    only_refiner.train_stage("refiner")
+    got, want = only_refiner.dataset("train").__getitems__(rows), both.dataset("train").__getitems__(rows)
+    assert got["augmented"].all()
+    torch.testing.assert_close(got["pose_2d"], want["pose_2d"], rtol=0, atol=0)
+    assert not torch.equal(got["pose_2d"], plain.dataset("train").__getitems__(rows)["pose_2d"])
+    for bad in (["refiner", "decoder"], [], "refiner"):
+        with pytest.raises(PoseDataError, match="augment.stages: expected a"):
+            _module(cmu_dir, p=1.0, stages=bad)
 
 
 def test_stage_two_recomputes_the_predictor_for_augmented_rows(cmu_dir):

@@ -82,6 +82,7 @@ def fit_stage(name: str, module: L.LightningModule, dm: L.LightningDataModule, c
         callbacks.append(LearningRateMonitor(logging_interval="epoch"))
     trainer = build_trainer(cfg, run_dir, callbacks, max_epochs=max_epochs, loggers=loggers,
                             **({} if validate else {"limit_val_batches": 0}))
+    dm.train_stage(name)  # augment.stages: whether this stage's training rows are augmented
     try:
         trainer.fit(module, datamodule=dm, ckpt_path=str(last) if last.is_file() else None)
     except SIGTERMException:

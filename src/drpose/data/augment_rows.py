@@ -81,11 +81,16 @@ class DetectorErrors:
     frame_correlation: float | None = None  # replaces the model's (only visible along a clip's frames)
 
 
+STAGES = ("predictor", "refiner")  # the training stages (cli/train.py) an augmentation can be given to
+
+
 @dataclass(frozen=True)
 class AugmentConfig:
-    """The ``augment`` config group (conf/augment/): ``p`` and one switch with its magnitude per part."""
+    """The ``augment`` config group (conf/augment/): ``p``, the ``stages`` it applies to, and one switch with its
+    magnitude per part."""
 
     p: float = 0.0
+    stages: tuple[str, ...] = STAGES
     bone_length: BoneLength = field(default_factory=BoneLength)
     bone_direction: BoneDirection = field(default_factory=BoneDirection)
     body_halves: BodyHalves = field(default_factory=BodyHalves)
@@ -97,6 +102,9 @@ class AugmentConfig:
     def __post_init__(self) -> None:
         if not 0.0 <= self.p <= 1.0:
             raise PoseDataError(f"augment.p: expected a probability in [0, 1], found {self.p}")
+        if not self.stages or not set(self.stages) <= set(STAGES):
+            raise PoseDataError(f"augment.stages: expected a non-empty list of {', '.join(STAGES)}, "
+                                f"found {list(self.stages)}")
         checks = [
             (0.0 <= self.bone_length.range < 1.0, "bone_length.range", "in [0, 1)", self.bone_length.range),
             (self.bone_direction.std >= 0, "bone_direction.std", ">= 0", self.bone_direction.std),
@@ -110,16 +118,23 @@ class AugmentConfig:
             if not ok:
                 raise PoseDataError(f"augment.{key}: expected {expected}, found {found}")
 
+    def augments(self, stage: str | None) -> bool:
+        """Whether the training rows of ``stage`` are augmented (None: a split used outside a training stage)."""
+        return self.p > 0 and (stage is None or stage in self.stages)
+
 
 def augment_config(values: Mapping[str, Any] | None) -> AugmentConfig:
     """An :class:`AugmentConfig` from the ``augment`` group (None: no augmentation)."""
     values = dict(values or {})
-    parts = {f.name: f.default_factory for f in fields(AugmentConfig) if f.name != "p"}
-    unknown = sorted(set(values) - set(parts) - {"p"})
+    parts = {f.name: f.default_factory for f in fields(AugmentConfig) if f.name not in ("p", "stages")}
+    unknown = sorted(set(values) - set(parts) - {"p", "stages"})
     if unknown:
-        raise PoseDataError(f"augment: unknown key(s) {unknown}; expected p and some of {sorted(parts)}")
+        raise PoseDataError(f"augment: unknown key(s) {unknown}; expected p, stages and some of {sorted(parts)}")
+    stages = values.get("stages", STAGES)
+    if isinstance(stages, str) or not all(isinstance(s, str) for s in stages):
+        raise PoseDataError(f"augment.stages: expected a list of {', '.join(STAGES)}, found {stages!r}")
     built = {name: config_from_mapping(cls, values.get(name), f"augment.{name}") for name, cls in parts.items()}
-    return AugmentConfig(p=float(values.get("p", 0.0)), **built)
+    return AugmentConfig(p=float(values.get("p", 0.0)), stages=tuple(stages), **built)
 
 
 @dataclass

@@ -85,6 +85,8 @@ class PoseDataModule(L.LightningDataModule):
         self.limit = limit
         self.seed = seed
         self.augment: AugmentConfig = augment_config(augment)
+        self.training_stage: str | None = None  # set by train_stage(); None: the rows of any stage
+        self.augmenter: RowAugmenter | None = None
         if self.augment.p > 0 and self.window > 1:
             raise PoseDataError(f"augment.p={self.augment.p} with data.window={self.window}: the augmentation "
                                 "replaces one frame's 2D, not a window's; use augment=none with a window")
@@ -136,10 +138,18 @@ class PoseDataModule(L.LightningDataModule):
                 if self.num_workers > 0:
                     raise PoseDataError(f"augment.p={self.augment.p} needs data.num_workers=0: the augmentation draws "
                                         f"per epoch in the main process (found data.num_workers={self.num_workers})")
-                ds.row_transform = RowAugmenter(ds.arrays, self.augment, self.seed, self.detector_error_model(),
-                                                exact_2d=self.exact_2d())
+                self.augmenter = RowAugmenter(ds.arrays, self.augment, self.seed, self.detector_error_model(),
+                                              exact_2d=self.exact_2d())
+                ds.row_transform = self.augmenter if self.augment.augments(self.training_stage) else None
             self.datasets[split] = ds
         return self.datasets[split]
+
+    def train_stage(self, stage: str) -> None:
+        """The training stage about to run (cli/train.py): its training rows are augmented only if
+        ``augment.stages`` names it; the same augmenter (and its draws) serves every stage that is."""
+        self.training_stage = stage
+        if "train" in self.datasets and self.augmenter is not None:
+            self.datasets["train"].row_transform = self.augmenter if self.augment.augments(stage) else None
 
     def _loader(self, split: str, shuffle: bool, batch_size: int) -> DataLoader:
         ds = self.dataset(split)
