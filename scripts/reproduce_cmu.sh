@@ -10,7 +10,10 @@
 # Every file goes to RESULTS (default docs/results); RESULTS/manifest.txt lists the files this invocation
 # wrote and `python -m drpose.reporting.cmu_tables` builds RESULTS/tables.md from those alone (never from files of
 # earlier runs). Wall time of each stage: RESULTS/reproduce_timing.csv. SKIP_TRAIN=1 reuses the training
-# runs already in RUNS (default outputs/cmu; the manifest says so).
+# runs already in RUNS (default outputs/cmu; the manifest says so). TEMPORAL=1 also trains the temporal recipe
+# (experiment=cmu_temporal, docs/temporal.md: the same recipe with the TCN over 27 frames) per protocol and seed,
+# as protocol <protocol>-temporal: its files cmu_<protocol>-temporal_s<seed>_*, its first seed's checkpoints
+# in checkpoints/cmu/<protocol>-temporal/.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PY:-.venv/bin/python}
@@ -18,9 +21,10 @@ PROTOCOLS=${PROTOCOLS:-"detector gt"}
 SEEDS=${SEEDS:-1}
 TABLE4=${TABLE4:-0}
 SGCT=${SGCT:-0}                       # 1: also SGCT without the PRM on each seed's predictor
-TABLE5=${TABLE5:-detector}            # protocols that get the Table 5 grid (first seed)
+TABLE5=${TABLE5-detector}             # protocols that get the Table 5 grid (first seed); TABLE5= for none
 H10=${H10:-1}                         # 1: each seed's full test set at H=10, K=1
 STOP=${STOP:-1}
+TEMPORAL=${TEMPORAL:-0}               # 1: also the temporal recipe (experiment=cmu_temporal), protocol <kp>-temporal
 RESULTS=${RESULTS:-docs/results}
 RUNS=${RUNS:-outputs/cmu}              # training run folders
 CKPTS=${CKPTS:-checkpoints/cmu}        # the first seed's checkpoints, per protocol
@@ -64,7 +68,8 @@ train_run() {  # train_run <protocol> <seed> <run dir> <name> <overrides...>: tr
   else
     rm -rf "$run"
     # shellcheck disable=SC2086  # TRAIN_ARGS is a list of overrides
-    $PY train.py experiment=cmu data.keypoints="$kp" seed="$seed" hydra.run.dir="$run" "${QUIET[@]}" "$@" $TRAIN_ARGS
+    $PY train.py experiment="${EXPERIMENT:-cmu}" data.keypoints="$kp" seed="$seed" hydra.run.dir="$run" "${QUIET[@]}" \
+      "$@" $TRAIN_ARGS
     $PY -m drpose.reporting.cmu_tables --stage-times "$run" $((SECONDS - start)) | while IFS=, read -r st sec; do
       log_time "$kp" "$seed" "$run" "$st" "$sec"
     done
@@ -84,19 +89,35 @@ table5() {  # table5 <protocol> <K> <limit> <name> <overrides...>: one H sweep, 
   log_time "$kp" "$seed" "$sweep" "table5" $((SECONDS - start))
 }
 
+seed_run() {  # seed_run <protocol> <seed> <name>: one seed's training, its H=1 files and its H=10 test
+  local kp=$1 seed=$2 name=$3 run=$RUNS/${3}_s$2
+  # the H=10 test on data=cmu's test split; a temporal checkpoint keeps its own data config (its window)
+  local data=(data=cmu data.keypoints="$kp")
+  [ "${EXPERIMENT:-cmu}" = cmu ] || data=(data.keypoints="$kp")
+  train_run "$kp" "$seed" "$run" "cmu_${name}_s${seed}_h1k1"
+  keep "$run/per_action.csv" "cmu_${name}_s${seed}_h1k1_per_action.csv"
+  if [ "$H10" = 1 ]; then
+    local start=$SECONDS
+    # shellcheck disable=SC2086  # EVAL_ARGS is a list of overrides
+    $PY eval.py ckpt_path="$run/checkpoints/refiner/refiner.ckpt" "${data[@]}" sampler.H=10 \
+      sampler.K=1 hydra.run.dir="$run/h10k1" "${QUIET[@]}" $EVAL_ARGS
+    keep "$run/h10k1/results.json" "cmu_${name}_s${seed}_h10k1.json"
+    log_time "$name" "$seed" "$run/h10k1" "test H=10" $((SECONDS - start))
+  fi
+}
+
 for kp in $PROTOCOLS; do
   first=1
   for seed in $SEEDS; do
     run=$RUNS/${kp}_s$seed
-    train_run "$kp" "$seed" "$run" "cmu_${kp}_s${seed}_h1k1"
-    keep "$run/per_action.csv" "cmu_${kp}_s${seed}_h1k1_per_action.csv"
-    if [ "$H10" = 1 ]; then
-      start=$SECONDS
-      # shellcheck disable=SC2086  # EVAL_ARGS is a list of overrides
-      $PY eval.py ckpt_path="$run/checkpoints/refiner/refiner.ckpt" data=cmu data.keypoints="$kp" sampler.H=10 \
-        sampler.K=1 hydra.run.dir="$run/h10k1" "${QUIET[@]}" $EVAL_ARGS
-      keep "$run/h10k1/results.json" "cmu_${kp}_s${seed}_h10k1.json"
-      log_time "$kp" "$seed" "$run/h10k1" "test H=10" $((SECONDS - start))
+    seed_run "$kp" "$seed" "$kp"
+    if [ "$TEMPORAL" = 1 ]; then
+      EXPERIMENT=cmu_temporal seed_run "$kp" "$seed" "$kp-temporal"
+      if [ "$first" = 1 ]; then
+        mkdir -p "$CKPTS/$kp-temporal"
+        cp "$RUNS/$kp-temporal_s$seed/checkpoints/predictor/predictor.ckpt" \
+          "$RUNS/$kp-temporal_s$seed/checkpoints/refiner/refiner.ckpt" "$CKPTS/$kp-temporal/"
+      fi
     fi
     if [ "$SGCT" = 1 ]; then
       predictor="$(cd "$run" && pwd)/checkpoints/predictor/predictor.ckpt"

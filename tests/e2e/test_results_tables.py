@@ -135,3 +135,23 @@ def test_table5_labels_the_validation_chosen_step():
     assert "| Aggregate (J-Agg, JPMA), step chosen on validation | 54.0 (step 70) |" in out
     assert "applied unchanged to these test poses" in out
     assert "chosen on validation" not in table5([{k: v for k, v in rows[0].items() if "val_stop" not in k}])
+
+
+def test_temporal_protocol_gets_its_own_section_with_smoothness(tmp_path, capsys):
+    """reproduce_cmu.sh TEMPORAL=1 writes cmu_detector-temporal_*: its own section, the TCN named as the
+    initial predictor, and MPJPE / MPJVE / acceleration error (mean ± sd by hand) over the seeds."""
+    names = []
+    for seed, (vel, acc) in zip((1, 2), ((20.0, 30.0), (22.0, 34.0))):
+        res = {**_run(140.0 + seed, 130.0 + seed), "p_agg/mpjpe": 130.0 + seed}
+        res |= {"initial/mpjve": vel - 4, "initial/accel_error": acc - 6, "p_agg/mpjve": vel, "p_agg/accel_error": acc}
+        names.append(_write(tmp_path, f"cmu_detector-temporal_s{seed}_h1k1.json", res))
+        (tmp_path / f"cmu_detector-temporal_s{seed}_h1k1_per_action.csv").write_text(
+            "action,n,initial/mpjpe,j_agg/mpjpe\nJump,30,142,130\n")
+        names.append(f"cmu_detector-temporal_s{seed}_h1k1_per_action.csv")
+    _manifest(tmp_path, names)
+    assert main([str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "## Detected 2D, temporal (TCN, 27 frames)" in out and "## Detected 2D (headline)" not in out
+    assert "| TCN (27 frames) (initial predictor) | 141.5 ± 0.7" in out  # sd of (141, 142) = 0.707
+    assert "| refined | 131.5 ± 0.7 | 21.0 ± 1.4 | 32.0 ± 2.8 |" in out
+    assert "| initial predictor | 141.5 ± 0.7 | 17.0 ± 1.4 | 26.0 ± 2.8 |" in out

@@ -24,7 +24,10 @@ from drpose.cli.user_errors import OneLineArgumentParser, reports_user_errors
 from drpose.reduction_names import REDUCTION_NAMES
 from drpose.reporting.sweep_tables import table4, table5
 
-PROTOCOLS = {"detector": "Detected 2D (headline)", "gt": "Ground-truth 2D"}
+PROTOCOLS = {"detector": "Detected 2D (headline)", "gt": "Ground-truth 2D",
+             # scripts/reproduce_cmu.sh TEMPORAL=1: experiment=cmu_temporal, the TCN over 27 frames (docs/temporal.md)
+             "detector-temporal": "Detected 2D, temporal (TCN, 27 frames)",
+             "gt-temporal": "Ground-truth 2D, temporal (TCN, 27 frames)"}
 HEADLINE = (("initial", "h1k1", "DC-GCT (initial predictor)", "predictor"),
             ("j_agg", "sgct", "DC-GCT + SGCT", "refiner"),
             ("j_agg", "h1k1", "DC-GCT + SGCT + PRM (DRPose)", "refiner"))
@@ -85,6 +88,11 @@ def selected_val(files: Files, name: str, stage: str) -> float | None:
     return float(rows[0]["val_mpjpe"]) if rows else None
 
 
+def model_label(label: str, kp: str) -> str:
+    """A HEADLINE label for protocol ``kp``: the temporal protocols' initial predictor is the TCN."""
+    return label.replace("DC-GCT", "TCN (27 frames)") if kp.endswith("-temporal") else label
+
+
 def headline(files: Files, kp: str) -> str:
     """Initial, SGCT and SGCT + PRM at H=1, K=1 over the seeds: mean ± sd (frame-wise mean in brackets)."""
     seeds = files.seeds(kp)
@@ -100,6 +108,7 @@ def headline(files: Files, kp: str) -> str:
              "| model | MPJPE | P-MPJPE | validation MPJPE (selection) | seeds |", "|---|---|---|---|---|"]
     per_seed: dict[str, dict[int, float]] = {}
     for mode, run, label, stage in HEADLINE:
+        label = model_label(label, kp)
         have = [s for s in seeds if run in runs[s]]
         if not have:
             continue
@@ -114,13 +123,29 @@ def headline(files: Files, kp: str) -> str:
     if len(seeds) > 1:
         lines += ["Paired differences over the seeds (same seed, same frozen predictor), MPJPE:", "",
                   "| difference | per seed | mean ± sd |", "|---|---|---|"]
-        labels = [h[2] for h in HEADLINE]
+        labels = [model_label(h[2], kp) for h in HEADLINE]
         for a, b in ((labels[1], labels[0]), (labels[2], labels[0]), (labels[2], labels[1])):
             common = sorted(set(per_seed.get(a, {})) & set(per_seed.get(b, {})))
             if len(common) > 1:
                 d = [per_seed[a][s] - per_seed[b][s] for s in common]
                 lines.append(f"| {a} − {b} | {' '.join(f'{v:+.1f}' for v in d)} | {mean_sd(d)} |")
         lines.append("")
+    return "\n".join(lines) + "\n"
+
+
+def smoothness(files: Files, kp: str) -> str:
+    """MPJPE, MPJVE and acceleration error at H=1, K=1 over the seeds (initial and refined): the temporal
+    comparison of issue 25 (docs/temporal.md); empty where the files predate the smoothness metrics."""
+    seeds = [s for s in files.seeds(kp) if "p_agg/mpjve" in files.json(f"cmu_{kp}_s{s}_h1k1.json")]
+    if not seeds:
+        return ""
+    runs = [files.json(f"cmu_{kp}_s{s}_h1k1.json") for s in seeds]
+    lines = [f"Smoothness at H=1, K=1, seeds {' '.join(map(str, seeds))} (root-relative, within each clip and camera):",
+             "", "| model | MPJPE (mm) | MPJVE (mm/frame) | acceleration error (mm/frame²) |", "|---|---|---|---|"]
+    for mode, label in (("initial", "initial predictor"), ("p_agg", "refined")):
+        get = lambda m: [r[f"{mode}/{m}"] for r in runs]  # noqa: E731
+        lines.append(f"| {label} | {mean_sd(get('mpjpe'))} | {mean_sd(get('mpjve'))} | {mean_sd(get('accel_error'))} |")
+    lines += ["", "Action-wise means, mean ± sd over the seeds.", ""]
     return "\n".join(lines) + "\n"
 
 
@@ -186,7 +211,8 @@ def tables(files: Files) -> str:
         seeds = files.seeds(kp)
         if not seeds:
             continue
-        out += [f"## {label}", "", headline(files, kp), multi_hypothesis(files, kp), per_category(files, kp, seeds[0])]
+        out += [f"## {label}", "", headline(files, kp), smoothness(files, kp), multi_hypothesis(files, kp),
+                per_category(files, kp, seeds[0])]
         ablation = ablation_rows(files, kp, seeds[0])
         if any(r["predictor"] == "htnet" for r in ablation):
             out += [f"Table 4 ablation ({label}), H=1, K=1, full test set, seed {seeds[0]}:", "", table4(ablation)]
