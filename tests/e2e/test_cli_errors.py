@@ -239,8 +239,8 @@ def test_every_documented_command_answers_help(tmp_path):
 
     bin_dir = Path(sys.executable).parent
     commands = [[sys.executable, str(REPO / f"{name}.py"), "--help"] for name in ("train", "eval", "predict")]
-    # drpose-train, -eval, -predict are the same mains as the three scripts (pyproject.toml): one of them here
-    commands += [[str(bin_dir / f"drpose-{name}"), "--help"] for name in ("eval", "prepare", "export", "bvh")]
+    # drpose-train, -eval, -predict are the same mains as the three scripts (checked below, in this process)
+    commands += [[str(bin_dir / f"drpose-{name}"), "--help"] for name in ("prepare", "export", "bvh")]
     commands += [[sys.executable, "-m", module, "--help"] for module in
                  ("drpose.bench", "drpose.reporting.sweep_tables", "drpose.reporting.cmu_tables")]
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
@@ -252,6 +252,12 @@ def test_every_documented_command_answers_help(tmp_path):
         procs = list(pool.map(run, commands))
     for cmd, proc in zip(commands, procs):
         assert proc.returncode == 0 and proc.stdout.strip(), (cmd, proc.stderr[-2000:])
+    from importlib.metadata import entry_points
+
+    scripts = {ep.name: ep for ep in entry_points(group="console_scripts") if ep.name.startswith("drpose-")}
+    for name in ("train", "eval", "predict"):
+        assert scripts[f"drpose-{name}"].load() is importlib.import_module(f"drpose.cli.{name}").main
+        assert (bin_dir / f"drpose-{name}").is_file()
     target = yaml.safe_load((REPO / "conf" / "hydra" / "default.yaml").read_text())["callbacks"]["sweep_summary"]
     module, _, name = target["_target_"].rpartition(".")
     assert isinstance(getattr(importlib.import_module(module), name), type)

@@ -126,7 +126,6 @@ def test_export_refuses_the_paper_conditioning(tmp_path):
         export(compose("export", tmp_path, [f"ckpt_path={ckpt}", f"out_dir={tmp_path / 'onnx'}"]))
 
 
-@pytest.mark.slow  # another export (~15 s); make bench runs the row, and the tests above check the exported sampler
 def test_bench_export_row(exported):
     """The benchmark's export row (drpose.bench.export_row) on the small networks: it exports, runs the graphs
     in onnxruntime and times them in alternation with eager sampling; same seed, same noise: fp32 rounding only."""

@@ -60,7 +60,6 @@ def test_the_cache_is_kept_while_the_weights_stay_and_remade_after_a_step(sgct):
     assert torch.equal(next(second.parameters()), next(sgct.parameters()).to(torch.bfloat16))
 
 
-@pytest.mark.slow  # ~25 s of torch.compile on 2 cores (make test-slow; make bench times the compiled rows too)
 def test_compiled_refine_equals_eager_up_to_fp32_rounding(sgct):
     g = torch.Generator().manual_seed(1)
     x, y_bar = 0.3 * torch.randn(5, 17, 2, generator=g), 0.3 * torch.randn(5, 17, 3, generator=g)
