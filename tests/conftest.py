@@ -11,7 +11,10 @@ import torch
 REPO = Path(__file__).resolve().parents[1]
 CONF = REPO / "conf"
 
-torch.set_num_threads(max(1, min(2, torch.get_num_threads())))
+# At most 2 threads, shared among the pytest-xdist workers (make test runs 2): OpenMP threads beyond the cores
+# spin against each other and slow every test down.
+_WORKERS = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
+torch.set_num_threads(max(1, min(2, torch.get_num_threads()) // _WORKERS))
 # Entry points run as subprocesses keep this count (their threads=auto leaves OMP_NUM_THREADS alone), so
 # runs compared with each other never differ by a load-dependent thread count.
 os.environ.setdefault("OMP_NUM_THREADS", str(torch.get_num_threads()))

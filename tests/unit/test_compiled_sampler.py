@@ -13,14 +13,18 @@ from drpose.models.layers import run_in_chunks
 from drpose.models.sgct import SGCTRefiner
 
 
-@pytest.fixture()
-def sgct():
+def small_sgct(num_layers: int) -> SGCTRefiner:
     torch.manual_seed(0)
-    model = SGCTRefiner(dim=16, num_layers=2, num_heads=2, prm_hidden=32, inference_chunk=8).eval()
+    model = SGCTRefiner(dim=16, num_layers=num_layers, num_heads=2, prm_hidden=32, inference_chunk=8).eval()
     with torch.no_grad():
         for p in model.parameters():
             p.add_(0.05 * torch.randn_like(p))
     return model
+
+
+@pytest.fixture()
+def sgct():
+    return small_sgct(2)
 
 
 class Recorder(torch.nn.Module):
@@ -60,7 +64,8 @@ def test_the_cache_is_kept_while_the_weights_stay_and_remade_after_a_step(sgct):
     assert torch.equal(next(second.parameters()), next(sgct.parameters()).to(torch.bfloat16))
 
 
-def test_compiled_refine_equals_eager_up_to_fp32_rounding(sgct):
+def test_compiled_refine_equals_eager_up_to_fp32_rounding():
+    sgct = small_sgct(1)  # one layer: the compile time grows with the graph
     g = torch.Generator().manual_seed(1)
     x, y_bar = 0.3 * torch.randn(5, 17, 2, generator=g), 0.3 * torch.randn(5, 17, 3, generator=g)
     diffusion = GaussianDiffusion()
