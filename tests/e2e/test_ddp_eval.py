@@ -34,4 +34,6 @@ def test_two_process_eval_matches_one(tmp_path, tiny_run):
         if isinstance(value, float) and math.isnan(value):  # smoothness of a data.limit subset: NaN in both
             assert math.isnan(two[key]), key
         elif isinstance(value, float):
-            assert two[key] == pytest.approx(value, abs=1e-6), key
+            # Each process batches its own rows: the float32 per-pose work (P-MPJPE's SVD) may round differently,
+            # ~1e-8 of the value; anything from the DDP gathering itself (lost, doubled or padded rows) is far larger.
+            assert two[key] == pytest.approx(value, rel=1e-7, abs=1e-6), key
