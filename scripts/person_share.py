@@ -18,10 +18,10 @@ from pathlib import Path
 import numpy as np
 
 from drpose.inference.framing import TRAINING_PERSON_SHARE
-from drpose.locations import conf_dir
 from drpose.protocols import CMU_FIT_SUBJECTS, CMU_TEST_SUBJECTS, CMU_VAL_SUBJECTS
 
-DEFAULT_FILE = conf_dir().parent.parent / "shared" / "data" / "cmu" / "data_2d_cmu_detector.npz"  # ../shared
+REPO = Path(__file__).resolve().parents[1]
+DEFAULT_FILE = REPO.parent / "shared" / "data" / "cmu" / "data_2d_cmu_detector.npz"  # ../shared, as the other scripts
 
 
 def shares(poses: dict, subjects: list[str], width: float) -> np.ndarray:

@@ -140,7 +140,7 @@ class PoseDataModule(L.LightningDataModule):
                                         f"per epoch in the main process (found data.num_workers={self.num_workers})")
                 self.augmenter = RowAugmenter(ds.arrays, self.augment, self.seed, self.detector_error_model(),
                                               exact_2d=self.exact_2d())
-                ds.row_transform = self.augmenter if self.augment.augments(self.training_stage) else None
+                ds.row_transform = self._stage_transform()
             self.datasets[split] = ds
         return self.datasets[split]
 
@@ -149,7 +149,11 @@ class PoseDataModule(L.LightningDataModule):
         ``augment.stages`` names it; the same augmenter (and its draws) serves every stage that is."""
         self.training_stage = stage
         if "train" in self.datasets and self.augmenter is not None:
-            self.datasets["train"].row_transform = self.augmenter if self.augment.augments(stage) else None
+            self.datasets["train"].row_transform = self._stage_transform()
+
+    def _stage_transform(self) -> RowAugmenter | None:
+        """The training rows' transform in the current stage: the augmenter, or none."""
+        return self.augmenter if self.augment.augments(self.training_stage) else None
 
     def _loader(self, split: str, shuffle: bool, batch_size: int) -> DataLoader:
         ds = self.dataset(split)
