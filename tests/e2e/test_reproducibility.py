@@ -14,7 +14,9 @@ SHORT = ["experiment=cmu", "data.limit=160", "data.batch_size=64", "predictor.de
 
 
 def _numbers(results: dict) -> dict:
-    return {k: v for k, v in results.items() if isinstance(v, (int, float, list)) and not k.startswith("training_wall")}
+    """The run's numbers; NaN (the smoothness metrics of a data.limit subset) as "nan", so that equal runs compare equal."""
+    return {k: "nan" if v != v else v for k, v in results.items()
+            if isinstance(v, (int, float, list)) and not k.startswith("training_wall")}
 
 
 @pytest.mark.slow
