@@ -5,8 +5,10 @@ difference, then the differences' mean ± sd over the seeds both recipes ran.
 
 Each folder holds what scripts/reproduce_cmu.sh keeps per seed: cmu_detector_s<seed>_h1k1.json (H=1, K=1),
 cmu_detector_s<seed>_h10k1.json (H=10, K=1) and cmu_detector_s<seed>_h1k1_val.csv (the validation MPJPE of
-every epoch). Test MPJPE is action-wise (frame-wise in brackets), mm; validation is the kept epoch's MPJPE
-on the validation person. Nothing is chosen here: the recipe was chosen on validation before.
+every epoch), and where SGCT=1 ran, cmu_detector_s<seed>_sgct.json and _sgct_val.csv (SGCT without the PRM on
+the same frozen predictor: two more rows). Test MPJPE is action-wise (frame-wise in brackets), mm; validation
+is the kept epoch's MPJPE on the validation person. Nothing is chosen here: the recipe was chosen on
+validation before.
 """
 
 from __future__ import annotations
@@ -24,6 +26,15 @@ ROWS = (  # (label, file, key); "gain" rows are computed
 )
 
 
+SGCT_ROWS = ("SGCT alone: refined H=1, K=1", "validation: SGCT alone (kept epoch)")
+
+
+def kept_epochs(val_csv: Path) -> dict[str, float]:
+    """The validation MPJPE of each stage's kept epoch."""
+    with val_csv.open() as fh:
+        return {r["stage"]: float(r["val_mpjpe"]) for r in csv.DictReader(fh) if r["selected"] == "1"}
+
+
 def seed_numbers(folder: Path, seed: int) -> dict[str, float] | None:
     """The test and validation figures of one seed, or None where the seed's files are not there."""
     files = {kind: folder / f"cmu_detector_s{seed}_{kind}.json" for kind in ("h1k1", "h10k1")}
@@ -36,11 +47,15 @@ def seed_numbers(folder: Path, seed: int) -> dict[str, float] | None:
         out[label] = results[kind][key]
         out[label + " frame-wise"] = results[kind][key + "_framewise"]
     out["refiner's gain H=1"] = out["refined H=1, K=1"] - out["DC-GCT alone (initial)"]
-    with val_csv.open() as fh:
-        kept = {r["stage"]: float(r["val_mpjpe"]) for r in csv.DictReader(fh) if r["selected"] == "1"}
+    kept = kept_epochs(val_csv)
     out["validation: predictor (kept epoch)"] = kept["predictor"]
     out["validation: refined (kept epoch)"] = kept["refiner"]
     out["refiner's gain on validation"] = kept["refiner"] - kept["predictor"]
+    sgct, sgct_val = folder / f"cmu_detector_s{seed}_sgct.json", folder / f"cmu_detector_s{seed}_sgct_val.csv"
+    if sgct.is_file() and sgct_val.is_file():
+        result = json.loads(sgct.read_text())
+        out[SGCT_ROWS[0]], out[SGCT_ROWS[0] + " frame-wise"] = result["p_agg/mpjpe"], result["p_agg/mpjpe_framewise"]
+        out[SGCT_ROWS[1]] = kept_epochs(sgct_val)["refiner"]
     return out
 
 
@@ -61,17 +76,19 @@ def table(base: Path, recipe: Path, seeds: list[int], names: tuple[str, str]) ->
             "|---|" + "---|" * (len(seeds) + 1)]
     labels = [label for label, _, _ in ROWS] + ["refiner's gain H=1", "validation: predictor (kept epoch)",
                                                  "validation: refined (kept epoch)", "refiner's gain on validation"]
+    labels += [label for label in SGCT_ROWS if any(label in runs[s] for runs in (a, b) for s in paired)]
     lines = []
     for label in labels:
         cells = []
         for s in seeds:
-            if a[s] is None or b[s] is None:
-                cells.append("not run" if b[s] is None else f"{b[s][label]:.1f} (no {names[0]} run)")
+            if a[s] is None or b[s] is None or label not in a[s] or label not in b[s]:
+                have = b[s] is not None and label in b[s]
+                cells.append(f"{b[s][label]:.1f} (no {names[0]} run)" if have else "not run")
                 continue
             fw = f" ({a[s][label + ' frame-wise']:.1f} / {b[s][label + ' frame-wise']:.1f})" \
                 if label + " frame-wise" in a[s] else ""
             cells.append(f"{a[s][label]:.1f} / {b[s][label]:.1f} / {b[s][label] - a[s][label]:+.1f}{fw}")
-        diffs = [b[s][label] - a[s][label] for s in paired]
+        diffs = [b[s][label] - a[s][label] for s in paired if label in a[s] and label in b[s]]
         lines.append(f"| {label} | " + " | ".join(cells) + f" | {mean_sd(diffs)} |")
     means = []
     for label in labels[:3]:

@@ -10,13 +10,19 @@
 # max_epochs, so epochs 1-8 and the kept checkpoint are those of a 19-epoch run; the 11 epochs saved keep
 # `make reproduce-cmu` (two protocols and Table 5) under 90 min. (Until round 3 validation was every 6th
 # clip of all training subjects: data.val_subjects=[] data.train_subjects=<all five>.)
+# Round 4: the refiner trains on augmented rows (augment=all, stage 2 only), the predictor on the data as it
+# is: chosen on the validation person over augment=none and augment=all in both stages (docs/results.md,
+# "Round 4: how the recipe is chosen"); augment=none gives round 3's recipe.
 defaults:
   - override /data: cmu
   - override /predictor: dcgct
   - override /refiner: sgct_prm
   - override /sampler: single
+  - override /augment: all
 
 task_name: cmu
+augment:
+  stages: [refiner]
 data:
   train_subjects: ${drpose_protocol:cmu_fit_subjects}
   val_subjects: ${drpose_protocol:cmu_val_subjects}

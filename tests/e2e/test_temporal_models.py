@@ -157,8 +157,11 @@ def test_cmu_temporal_recipe_is_the_cmu_recipe_with_a_window(tmp_path) -> None:
     assert temporal["predictor"]["causal"] is False and temporal["stages"]["predictor"]["loss"] == "mpjpe"
     for part in ("refiner", "sampler", "diffusion", "optim", "calibration"):
         assert temporal[part] == single[part], part
-    assert {k: v for k, v in temporal["data"].items() if k != "window"} == \
-        {k: v for k, v in single["data"].items() if k != "window"}
+    assert {k: v for k, v in temporal["data"].items() if k not in ("window", "augment")} == \
+        {k: v for k, v in single["data"].items() if k not in ("window", "augment")}
     assert temporal["stages"]["refiner"] == single["stages"]["refiner"]
+    # the one other difference: no augmentation (it replaces one frame's 2D, not a window's)
+    assert single["augment"]["p"] == 0.5 and single["augment"]["stages"] == ["refiner"]
+    assert temporal["augment"]["p"] == 0.0
     causal = compose("train", tmp_path / "c", ["experiment=cmu_temporal", "data.causal=true"])
     assert causal.predictor.causal is True  # the predictor follows data.causal
