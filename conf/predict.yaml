@@ -20,8 +20,8 @@ height: null
 # "Which person"). To choose among several, give a pixel box [x0, y0, x1, y1] around them: the search
 # only looks inside it (a video's person is then followed wherever they go).
 person_box: null
-# What the lifter sees: `person` = a virtual crop around a person smaller than in its training images (about
-# a third of the width), `image` = always the whole image (docs/keypoints.md, "Small people").
+# What the lifter sees: `person` = a virtual crop around a person smaller than any of its training people
+# (below 0.27 of the width, their 5th percentile), `image` = always the whole image (docs/keypoints.md, "Small people").
 framing: person
 detector:
   python: null        # the detector environment's python; null = .venv-detector/bin/python (make install-detector)

@@ -5,7 +5,7 @@
 The share is the longer side of a pose's 2D keypoint box over the image width (drpose.inference.framing's
 measure; the CMU benchmark's images are 1000 px wide), for every frame and camera of the benchmark's training,
 validation and test people (drpose.protocols). Prints the 5 / 50 / 95 % points, the share of frames below
-framing.TRAINING_PERSON_SHARE (the frames predict.py's framing=person crops) and below the training split's 5th
+framing.TRAINING_PERSON_SHARE_LOW (the frames predict.py's framing=person crops) and below the training split's 5th
 percentile; then the training split's percentiles with augment.distance's rescaling (root distance x U[lo, hi]
 on a share p of the rows: a pose's size in the image scales by about 1 / U).
 """
@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from drpose.inference.framing import TRAINING_PERSON_SHARE
+from drpose.inference.framing import TRAINING_PERSON_SHARE_LOW
 from drpose.protocols import CMU_FIT_SUBJECTS, CMU_TEST_SUBJECTS, CMU_VAL_SUBJECTS
 
 REPO = Path(__file__).resolve().parents[1]
@@ -50,7 +50,7 @@ def main() -> None:
     for name, x in splits.items():
         q = np.percentile(x, [5, 50, 95])
         print(f"{name}: {len(x)} poses, 5/50/95 % {q[0]:.3f} / {q[1]:.3f} / {q[2]:.3f}, "
-              f"below {TRAINING_PERSON_SHARE} (cropped by framing=person) {100 * (x < TRAINING_PERSON_SHARE).mean():.1f} %, "
+              f"below {TRAINING_PERSON_SHARE_LOW} (cropped by framing=person) {100 * (x < TRAINING_PERSON_SHARE_LOW).mean():.1f} %, "
               f"below the training 5 % ({low:.3f}) {100 * (x < low).mean():.1f} %")
     rng = np.random.default_rng(0)
     train = splits["train"]

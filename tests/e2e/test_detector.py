@@ -170,7 +170,7 @@ def test_predict_on_a_video(tmp_path, tiny_refiner_ckpt):
         assert len(out["pose_3d"]) == len(out["valid"]) == len(out["detected"]) == 12  # none dropped
         assert float(out["fps"]) == pytest.approx(10.0) and out["frame_ids"].tolist() == [str(i) for i in range(12)]
         assert not out["valid"][~out["detected"]].any()  # a frame without a person is flagged
-        # the pedestrians span ~0.1 of the width: lifted from a virtual crop where they span 0.35 (framing=person)
+        # the pedestrians span ~0.1 of the width: lifted from a virtual crop where they span 0.27 (framing=person)
         found = out["detected"]
         assert found.any() and (out["crop_size"][found, 0] < 0.5 * 768).all()
     rendered = list(read_frames(run / "prediction_overlay.mp4"))  # decoded back by OpenCV

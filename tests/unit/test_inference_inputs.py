@@ -436,20 +436,56 @@ def test_framing_crops_around_a_small_person() -> None:
     person[:, 0] = np.linspace(300, 320, 17)
     person[:, 1] = np.linspace(200, 270, 17)  # 70 px tall in a 700 x 500 image: 0.10 of the width
     fr = person_framing(person[None], np.array([[700, 500]]))
-    # width 70 / 0.35 = 200, height 200 * 500 / 700, centred on the box centre (310, 235)
-    np.testing.assert_allclose(fr.size[0], (200.0, 200.0 * 500 / 700))
-    np.testing.assert_allclose(fr.origin[0], (310 - 100, 235 - 100 * 500 / 700))
-    assert fr.zoom[0] == pytest.approx(3.5)
+    # enlarged until they span the training range's lower end 0.27: width 70 / 0.27, height with the image's
+    # aspect ratio, centred on the box centre (310, 235); zoom 0.27 / 0.10
+    w = 70 / 0.27
+    np.testing.assert_allclose(fr.size[0], (w, w * 500 / 700))
+    np.testing.assert_allclose(fr.origin[0], (310 - w / 2, 235 - w / 2 * 500 / 700))
+    assert fr.zoom[0] == pytest.approx(2.7)
     probe = np.zeros((1, 17, 2))
-    probe[0, 0], probe[0, 1], probe[0, 2] = (310, 235), (410, 235), (210, 235 - 100 * 500 / 700)
+    probe[0, 0], probe[0, 1], probe[0, 2] = (310, 235), (310 + w / 2, 235), (310 - w / 2, 235 - w / 2 * 500 / 700)
     x = fr.to_model(probe)[0]
     np.testing.assert_allclose(x[:3], [(0, 0), (1, 0), (-1, -500 / 700)], atol=1e-6)  # centre, right edge, corner
+
+
+def test_framing_leaves_a_person_inside_the_training_range() -> None:
+    """A person below the training median (0.354) but above its 5th percentile (0.27) is the lifter's own
+    kind of input: no crop (cropping them cost accuracy on the CMU test people, issue 24 item 5)."""
+    from drpose.inference.framing import person_framing
+
+    person = np.zeros((2, 17, 2))
+    person[:, :, 0] = np.linspace(300, 320, 17)
+    person[0, :, 1] = np.linspace(100, 100 + 0.30 * 700, 17)  # spans 0.30 of a 700 px width
+    person[1, :, 1] = np.linspace(100, 100 + 0.26 * 700, 17)  # 0.26: just below the range, a crop of zoom 0.27/0.26
+    fr = person_framing(person, np.array([[700, 500], [700, 500]]))
+    np.testing.assert_array_equal(fr.origin[0], [0, 0])
+    np.testing.assert_array_equal(fr.size[0], [700, 500])
+    assert fr.zoom[1] == pytest.approx(0.27 / 0.26)
+    # a small zoom enlarges the person where they stand: the box centre keeps its normalised position
+    box_centre = (person[1].min(axis=0) + person[1].max(axis=0)) / 2
+    np.testing.assert_allclose(fr.to_model(box_centre[None, None].repeat(2, 0))[1, 0],
+                               (box_centre[0] / 700 * 2 - 1, box_centre[1] / 700 * 2 - 500 / 700), atol=1e-6)
+
+
+def test_framing_centres_a_person_far_smaller_than_the_training_range() -> None:
+    """From 2.5x on the crop is centred on the person; between 1.5x and 2.5x the box centre moves linearly
+    from its own normalised position to the crop's centre (2x: half way)."""
+    from drpose.inference.framing import person_framing
+
+    person = np.zeros((17, 2))
+    person[:, 0] = 100.0 + np.linspace(0, 10, 17)
+    person[:, 1] = 120.0 + np.linspace(0, 0.135 * 700, 17)  # spans 0.135 of the width: zoom 2
+    fr = person_framing(person[None], np.array([[700, 500]]))
+    assert fr.zoom[0] == pytest.approx(2.0)
+    c = (person.min(axis=0) + person.max(axis=0)) / 2
+    own = (c[0] / 700 * 2 - 1, c[1] / 700 * 2 - 500 / 700)  # its place in the whole image, normalised
+    np.testing.assert_allclose(fr.to_model(c[None, None])[0, 0], np.array(own) / 2, atol=1e-6)
 
 
 def test_framing_keeps_the_whole_image_for_a_large_person() -> None:
     from drpose.inference.framing import person_framing, whole_images
 
-    kp = H36M_EXPECTED[None] * [1.0, 1.0]  # 90 x 405 px: 0.63 of a 640 px width, more than the training 0.35
+    kp = H36M_EXPECTED[None] * [1.0, 1.0]  # 90 x 405 px: 0.63 of a 640 px width, inside the training range
     fr = person_framing(kp, np.array([[640, 480]]))
     np.testing.assert_array_equal(fr.origin, [[0, 0]])
     np.testing.assert_array_equal(fr.size, [[640, 480]])

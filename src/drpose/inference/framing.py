@@ -1,16 +1,26 @@
 """What the lifter sees of a frame: the whole image, or a virtual crop around a small person.
 
 The lifter was trained on people whose 2D keypoint box (its longer side) is about a third of the image
-width: on the CMU benchmark's detector 2D (1000 px Human3.6M images) the median is 0.35 of the width,
-5-95 % 0.26-0.49. Normalised by the whole image, a pedestrian 80 px tall in a 768 px video spans 0.10:
-to the lifter that is a person far outside its training, and it answers with a shrunken, bent pose.
+width: on the CMU benchmark's detector 2D (1000 px Human3.6M images) the training people's median is 0.354 of
+the width, 5-95 % 0.270-0.488 (``scripts/person_share.py``). Normalised by the whole image, a pedestrian 80 px
+tall in a 768 px video spans 0.10: to the lifter that is a person far outside its training, and it answers
+with a shrunken, bent pose.
 
-With ``framing=person`` (predict.py's default) a frame whose person spans less than TRAINING_PERSON_SHARE
-of the width is seen through a virtual crop centred on the person's keypoint box, with the image's aspect
-ratio and a width where they span exactly that share. A crop is only a shift of the image: the camera
-keeps its focal length in pixels and its principal point moves with the crop's corner, so the root
-estimate and the reprojection of the hypotheses (JPMA) stay those of the real camera. People who are
-large enough, and every frame with ``framing=image``, are normalised by the whole image as before.
+With ``framing=person`` (predict.py's default) a frame whose person spans less than the training range's lower
+end (TRAINING_PERSON_SHARE_LOW, its 5th percentile) is seen through a virtual crop with the image's aspect
+ratio and a width where they span exactly that share: the least enlargement that brings them into the range
+the lifter knows. A person inside that range is left as they are. Where the crop lies: a lifter trained on
+the benchmark's cameras reads the viewing direction from where the person stands in the image, so for a small
+enlargement (up to CENTRED_FROM, 1.5x: people as small as camera-distance augmentation makes the training
+people) the image is enlarged about the person, who keeps their normalised position; a person far smaller than
+any training person (from CENTRED_AT, 2.5x) comes from a camera unlike the training ones, and the crop is
+centred on them (seen as if straight ahead); in between the crop moves linearly from one to the other, so the
+framing is continuous in the person's size. Measured on the CMU test clips and vtest.avi (docs/results.md,
+"predict.py's framing"): centring every crop cost 4-6 mm on CMU people with an unaugmented lifter, enlarging
+every one in place left vtest.avi's pedestrians shrunken (1.2-1.3 m). A crop is only a shift of the image:
+the camera keeps its focal length in pixels and its principal point moves with the crop's corner, so the root
+estimate and the reprojection of the hypotheses (JPMA) stay those of the real camera. Every frame with
+``framing=image`` is normalised by the whole image.
 In a sequence the person's size is a running median over ``window`` frames, so the zoom does not flicker:
 centred, or with ``causal`` trailing (the frame and the ``window - 1`` before it, no future frame).
 """
@@ -23,9 +33,13 @@ import numpy as np
 
 from drpose.inference.keypoints import Intrinsics
 
-# Median (longer side of the H36M-17 keypoint box) / image width of the CMU detector 2D inputs (every 20th
-# frame of every clip and camera, 4,632 poses; 5 % / 95 %: 0.26 / 0.49).
-TRAINING_PERSON_SHARE = 0.35
+# 5th percentile of (longer side of the H36M-17 keypoint box) / image width over the CMU benchmark's training
+# people (detector 2D, every frame and camera, 70,860 poses; median 0.354; scripts/person_share.py).
+TRAINING_PERSON_SHARE_LOW = 0.27
+# Up to 1.5x (people down to 0.27 / 1.5 = 0.18 of the width, as small as augment.distance's farthest, x1.5,
+# makes the training people) the crop enlarges the person where they are; from 2.5x (0.11) on it centres
+# them; in between it moves them part of the way.
+CENTRED_FROM, CENTRED_AT = 1.5, 2.5
 MAX_ZOOM = 20.0  # a crop is at least 1/20 of the image width (a degenerate, point-like "person")
 FRAMINGS = ("person", "image")
 
@@ -76,8 +90,9 @@ def running_median(values: np.ndarray, window: int, causal: bool = False) -> np.
 
 
 def person_framing(xy: np.ndarray, sizes: np.ndarray, window: int = 1,
-                   share: float = TRAINING_PERSON_SHARE, causal: bool = False) -> Framing:
-    """Virtual crops around each frame's person (keypoints ``xy`` (N, 17, 2) pixels, no NaN) where they are small.
+                   share: float = TRAINING_PERSON_SHARE_LOW, causal: bool = False) -> Framing:
+    """Virtual crops around each frame's person (keypoints ``xy`` (N, 17, 2) pixels, no NaN) where they span less
+    than ``share`` of the width, enlarged until they span ``share``.
 
     ``sizes`` (N, 2) are the image width and height; ``window`` frames of running median smooth the
     person's size in a sequence (1 for independent photos), trailing with ``causal``.
@@ -93,5 +108,10 @@ def person_framing(xy: np.ndarray, sizes: np.ndarray, window: int = 1,
     crop_w = np.clip(span / share, full_w / MAX_ZOOM, full_w)
     cropped = crop_w < full_w
     crop = np.stack([crop_w, crop_w * sizes[:, 1] / full_w], axis=1)  # the image's aspect ratio
-    origin = np.where(cropped[:, None], (lo + hi) / 2 - crop / 2, 0.0)
+    centre = (lo + hi) / 2  # (N, 2) the keypoint box's centre, pixels
+    zoom = (full_w / crop_w)[:, None]  # (N, 1)
+    in_place = centre * (1.0 - 1.0 / zoom)  # the box centre keeps its normalised position (1x: the whole image)
+    centred = centre - crop / 2  # the box centre at the crop's centre
+    a = np.clip((zoom - CENTRED_FROM) / (CENTRED_AT - CENTRED_FROM), 0.0, 1.0)  # (N, 1) 0 in place, 1 centred
+    origin = np.where(cropped[:, None], (1.0 - a) * in_place + a * centred, 0.0)
     return Framing(origin=origin, size=np.where(cropped[:, None], crop, sizes), full_width=full_w.copy())
