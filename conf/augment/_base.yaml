@@ -26,3 +26,6 @@ detector_errors:      # with a detector-like 2D input (its file's metadata.noise
   enabled: true
   spread: 1.0         # times the model's per-joint sigma (1.5 with frame_correlation 0.5: a mismatched detector)
   frame_correlation: null    # null = the model's; single-frame rows see only the per-frame law
+stage_parts:          # per stage, the enabled parts it keeps (null: all of them); e.g. augment.stage_parts.predictor=[distance,tilt]
+  predictor: null
+  refiner: null

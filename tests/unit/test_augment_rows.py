@@ -161,6 +161,36 @@ def test_augment_stages_names_the_stages_whose_rows_are_augmented(cmu_dir):
             _module(cmu_dir, p=1.0, stages=bad)
 
 
+def test_stage_parts_keeps_some_parts_in_one_stage(cmu_dir):
+    """augment.stage_parts={predictor: [distance]}: the predictor's rows are those of a run with distance alone
+    on, the refiner's those of a run with every enabled part (the same draws: made whichever parts are on)."""
+    parts = {"yaw": {"enabled": True}, "distance": {"enabled": True}}
+    split = _module(cmu_dir, "detector", p=1.0, stage_parts={"predictor": ["distance"]}, **parts)
+    distance_only = _module(cmu_dir, "detector", p=1.0, distance={"enabled": True})
+    both = _module(cmu_dir, "detector", p=1.0, **parts)
+    rows = list(range(32))
+    for stage, want in (("predictor", distance_only), ("refiner", both)):
+        split.train_stage(stage)
+        got = split.dataset("train").__getitems__(rows)
+        assert got["augmented"].all()
+        for key in ("pose_2d", "pose_3d", "root"):
+            torch.testing.assert_close(got[key], want.dataset("train").__getitems__(rows)[key], rtol=0, atol=0)
+    # the distance alone keeps the root's direction (the ray through it) and the root-relative pose's bone lengths
+    split.train_stage("predictor")
+    plain = _module(cmu_dir, "detector").dataset("train").__getitems__(rows)
+    got = split.dataset("train").__getitems__(rows)
+    torch.testing.assert_close(got["root"] / got["root"].norm(dim=-1, keepdim=True),
+                               plain["root"] / plain["root"].norm(dim=-1, keepdim=True), rtol=0, atol=1e-6)
+    np.testing.assert_allclose(bone_lengths(got["pose_3d"].numpy()), bone_lengths(plain["pose_3d"].numpy()), atol=1e-5)
+    with pytest.raises(PoseDataError, match=r"^augment.stage_parts.predictor: expected some of the enabled parts "
+                                            r"\['yaw'\], found \['distance'\]$"):
+        _module(cmu_dir, p=1.0, stage_parts={"predictor": ["distance"]}, yaw={"enabled": True})
+    with pytest.raises(PoseDataError, match=r"^augment.stage_parts.predictor: predictor is not in augment.stages \['refiner'\]$"):
+        _module(cmu_dir, p=1.0, stages=["refiner"], stage_parts={"predictor": ["yaw"]}, yaw={"enabled": True})
+    with pytest.raises(PoseDataError, match=r"augment.stage_parts.refiner: expected a list of parts"):
+        _module(cmu_dir, p=1.0, stage_parts={"refiner": "yaw"}, yaw={"enabled": True})
+
+
 def test_stage_two_recomputes_the_predictor_for_augmented_rows(cmu_dir):
     from drpose.lit.drpose_module import DRPoseModule
     from drpose.models.registry import build_predictor

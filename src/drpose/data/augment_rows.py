@@ -82,15 +82,18 @@ class DetectorErrors:
 
 
 STAGES = ("predictor", "refiner")  # the training stages (cli/train.py) an augmentation can be given to
+PARTS = ("bone_length", "bone_direction", "body_halves", "yaw", "tilt", "distance")  # the pose and view switches
 
 
 @dataclass(frozen=True)
 class AugmentConfig:
-    """The ``augment`` config group (conf/augment/): ``p``, the ``stages`` it applies to, and one switch with its
-    magnitude per part."""
+    """The ``augment`` config group (conf/augment/): ``p``, the ``stages`` it applies to, one switch with its
+    magnitude per part, and ``stage_parts``: for a stage named there, the enabled parts it keeps (the others
+    are off in that stage only)."""
 
     p: float = 0.0
     stages: tuple[str, ...] = STAGES
+    stage_parts: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
     bone_length: BoneLength = field(default_factory=BoneLength)
     bone_direction: BoneDirection = field(default_factory=BoneDirection)
     body_halves: BodyHalves = field(default_factory=BodyHalves)
@@ -105,6 +108,13 @@ class AugmentConfig:
         if not self.stages or not set(self.stages) <= set(STAGES):
             raise PoseDataError(f"augment.stages: expected a non-empty list of {', '.join(STAGES)}, "
                                 f"found {list(self.stages)}")
+        for stage, kept in self.stage_parts.items():
+            enabled = [part for part in PARTS if getattr(self, part).enabled]
+            if stage not in self.stages:
+                raise PoseDataError(f"augment.stage_parts.{stage}: {stage} is not in augment.stages {list(self.stages)}")
+            if not set(kept) <= set(enabled):
+                raise PoseDataError(f"augment.stage_parts.{stage}: expected some of the enabled parts {enabled}, "
+                                    f"found {list(kept)}")
         checks = [
             (0.0 <= self.bone_length.range < 1.0, "bone_length.range", "in [0, 1)", self.bone_length.range),
             (self.bone_direction.std >= 0, "bone_direction.std", ">= 0", self.bone_direction.std),
@@ -122,19 +132,35 @@ class AugmentConfig:
         """Whether the training rows of ``stage`` are augmented (None: a split used outside a training stage)."""
         return self.p > 0 and (stage is None or stage in self.stages)
 
+    def for_stage(self, stage: str | None) -> AugmentConfig:
+        """This config with the parts ``stage_parts`` leaves out of ``stage`` switched off (the draws stay the
+        same: they are made whichever parts are on)."""
+        if stage not in self.stage_parts:
+            return self
+        off = {part: replace(getattr(self, part), enabled=False) for part in PARTS if part not in self.stage_parts[stage]}
+        return replace(self, stage_parts={}, **off)
+
 
 def augment_config(values: Mapping[str, Any] | None) -> AugmentConfig:
     """An :class:`AugmentConfig` from the ``augment`` group (None: no augmentation)."""
     values = dict(values or {})
-    parts = {f.name: f.default_factory for f in fields(AugmentConfig) if f.name not in ("p", "stages")}
-    unknown = sorted(set(values) - set(parts) - {"p", "stages"})
+    top = ("p", "stages", "stage_parts")
+    parts = {f.name: f.default_factory for f in fields(AugmentConfig) if f.name not in top}
+    unknown = sorted(set(values) - set(parts) - set(top))
     if unknown:
-        raise PoseDataError(f"augment: unknown key(s) {unknown}; expected p, stages and some of {sorted(parts)}")
+        raise PoseDataError(f"augment: unknown key(s) {unknown}; expected p, stages, stage_parts and some of "
+                            f"{sorted(parts)}")
     stages = values.get("stages", STAGES)
     if isinstance(stages, str) or not all(isinstance(s, str) for s in stages):
         raise PoseDataError(f"augment.stages: expected a list of {', '.join(STAGES)}, found {stages!r}")
+    stage_parts = {k: v for k, v in dict(values.get("stage_parts") or {}).items() if v is not None}  # None: every part
+    for stage, kept in stage_parts.items():
+        if isinstance(kept, str) or not all(isinstance(k, str) for k in kept):
+            raise PoseDataError(f"augment.stage_parts.{stage}: expected a list of parts ({', '.join(PARTS)}), "
+                                f"found {kept!r}")
     built = {name: config_from_mapping(cls, values.get(name), f"augment.{name}") for name, cls in parts.items()}
-    return AugmentConfig(p=float(values.get("p", 0.0)), stages=tuple(stages), **built)
+    return AugmentConfig(p=float(values.get("p", 0.0)), stages=tuple(stages),
+                         stage_parts={k: tuple(v) for k, v in stage_parts.items()}, **built)
 
 
 @dataclass

@@ -86,7 +86,7 @@ class PoseDataModule(L.LightningDataModule):
         self.seed = seed
         self.augment: AugmentConfig = augment_config(augment)
         self.training_stage: str | None = None  # set by train_stage(); None: the rows of any stage
-        self.augmenter: RowAugmenter | None = None
+        self.augmenters: dict[str | None, RowAugmenter] = {}  # per stage of augment.stage_parts (None: the others)
         if self.augment.p > 0 and self.window > 1:
             raise PoseDataError(f"augment.p={self.augment.p} with data.window={self.window}: the augmentation "
                                 "replaces one frame's 2D, not a window's; use augment=none with a window")
@@ -138,22 +138,27 @@ class PoseDataModule(L.LightningDataModule):
                 if self.num_workers > 0:
                     raise PoseDataError(f"augment.p={self.augment.p} needs data.num_workers=0: the augmentation draws "
                                         f"per epoch in the main process (found data.num_workers={self.num_workers})")
-                self.augmenter = RowAugmenter(ds.arrays, self.augment, self.seed, self.detector_error_model(),
-                                              exact_2d=self.exact_2d())
-                ds.row_transform = self._stage_transform()
+                ds.row_transform = self._stage_transform(ds.arrays)
             self.datasets[split] = ds
         return self.datasets[split]
 
     def train_stage(self, stage: str) -> None:
         """The training stage about to run (cli/train.py): its training rows are augmented only if
-        ``augment.stages`` names it; the same augmenter (and its draws) serves every stage that is."""
+        ``augment.stages`` names it, with the parts ``augment.stage_parts`` keeps for it; every stage's rows draw
+        the same random numbers (seeded by seed, epoch and row)."""
         self.training_stage = stage
-        if "train" in self.datasets and self.augmenter is not None:
-            self.datasets["train"].row_transform = self._stage_transform()
+        if "train" in self.datasets and self.augments_training():
+            self.datasets["train"].row_transform = self._stage_transform(self.datasets["train"].arrays)
 
-    def _stage_transform(self) -> RowAugmenter | None:
-        """The training rows' transform in the current stage: the augmenter, or none."""
-        return self.augmenter if self.augment.augments(self.training_stage) else None
+    def _stage_transform(self, arrays: PoseArrays) -> RowAugmenter | None:
+        """The transform of the training rows ``arrays`` in the current stage: its augmenter, or none."""
+        if not self.augment.augments(self.training_stage):
+            return None
+        key = self.training_stage if self.training_stage in self.augment.stage_parts else None  # None: every part
+        if key not in self.augmenters:
+            self.augmenters[key] = RowAugmenter(arrays, self.augment.for_stage(key), self.seed,
+                                                self.detector_error_model(), exact_2d=self.exact_2d())
+        return self.augmenters[key]
 
     def _loader(self, split: str, shuffle: bool, batch_size: int) -> DataLoader:
         ds = self.dataset(split)
