@@ -9,6 +9,7 @@ seed: 0             # key of the counter-based noise (with the sample index, hyp
 chunk_rows: 65536   # most rows per refiner call (both flip passes counted); bounds memory
 precision: fp32     # fp32 | bf16 (a bf16 copy of the refiner, sampler state in fp32)
 compile: false      # torch.compile the refiner's row slice (drpose.diffusion.prepared; pays off on long evals)
+noise: frame        # frame: each frame its own noise (the paper) | sequence: the frames of a (clip, camera) share it (docs/temporal.md)
 # Which DDIM step is reported (drpose.evaluation.stopping_step): last | fit (eval.split=val: choose, per reduction, the step
 # with the lowest validation MPJPE, stored in <ckpt>.stop.json) | val (test: add val_stop/* at that step).
 stop: last

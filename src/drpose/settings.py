@@ -14,6 +14,7 @@ from drpose.errors import UserError
 SPLITS = ("test", "val")
 CALIBRATE_MODES = ("stored", "fit", "none")
 STOPS = ("last", "fit", "val")
+NOISES = ("frame", "sequence")  # whose noise a refined pose draws (drpose.lit.drpose_module.noise_ids)
 
 
 def _typed(cls: type, node: Mapping[str, Any], group: str) -> dict[str, Any]:
@@ -41,8 +42,9 @@ def _choice(group: str, key: str, value: str, choices: tuple[str, ...]) -> None:
 
 @dataclass(frozen=True)
 class SamplerSettings:
-    """How the refiner draws and steps its hypotheses: every field but ``stop`` is a keyword of
-    :func:`drpose.diffusion.refine.refine`; ``stop`` is which DDIM step is reported
+    """How the refiner draws and steps its hypotheses: every field but ``stop`` and ``noise`` is a keyword of
+    :func:`drpose.diffusion.refine.refine`; ``noise`` keys the noise by frame or by (clip, camera) sequence
+    (:func:`drpose.lit.drpose_module.noise_ids`); ``stop`` is which DDIM step is reported
     (:mod:`drpose.evaluation.stopping_step`)."""
 
     method: str = "ddim"
@@ -54,6 +56,7 @@ class SamplerSettings:
     chunk_rows: int = 65536
     precision: str = "fp32"
     compile: bool = False
+    noise: str = "frame"
     stop: str = "last"
 
     @classmethod
@@ -63,10 +66,12 @@ class SamplerSettings:
             if getattr(out, key) < 1:
                 raise UserError(f"sampler.{key}={getattr(out, key)}: expected a number >= 1")
         _choice("sampler", "stop", out.stop, STOPS)
+        _choice("sampler", "noise", out.noise, NOISES)
         return out
 
     def refine_kwargs(self) -> dict[str, Any]:
-        """Keyword arguments of :func:`drpose.diffusion.refine.refine` (and of ``DRPoseModule(sampler=...)``)."""
+        """Keyword arguments of ``DRPoseModule(sampler=...)`` and ``DRPoseModule.hypotheses``: those of
+        :func:`drpose.diffusion.refine.refine` and ``noise``."""
         return {k: v for k, v in asdict(self).items() if k != "stop"}
 
     def with_changes(self, **changes: Any) -> SamplerSettings:

@@ -51,6 +51,22 @@ def sampler_kwargs(scfg: dict[str, Any]) -> dict[str, Any]:
     return {k: scfg[k] for k in SAMPLER_KEYS if k in scfg}
 
 
+def noise_ids(batch: dict[str, torch.Tensor], noise: str) -> torch.Tensor:
+    """The (B,) int64 ids that key each row's sampler noise (:func:`drpose.diffusion.noise.row_noise`).
+
+    ``frame`` (the paper): the row's own index, so every frame draws its hypotheses' noise alone and the
+    refined poses of a video jitter by the noise's differences. ``sequence``: one id per (clip, camera), so
+    every frame of a sequence starts hypothesis h from the same noise and the refined poses follow their
+    inputs smoothly; each frame's noise is still a standard normal draw (the same law as ``frame``)."""
+    if noise == "frame":
+        return batch["index"]
+    missing = [k for k in ("clip", "view") if k not in batch]
+    if noise != "sequence" or missing:
+        raise ValueError(f"noise_ids: noise={noise!r} with batch keys {sorted(batch)}; expected 'frame', or "
+                         "'sequence' with the batch's clip and view")
+    return batch["clip"].long() * (1 << 16) + batch["view"].long()  # (B,) cameras < 65,536 per clip
+
+
 def root_relative(poses: torch.Tensor) -> torch.Tensor:
     """The one root convention of refined poses (..., 17, 3): joint 0 set to exactly zero, every other
     joint as the refiner gave it (as the predictors and the public code; the ground truth is root-relative)."""
@@ -148,8 +164,9 @@ class DRPoseModule(L.LightningModule):
                              "(use DRPoseModule.conditioning(x))")
         scfg = {**self.sampler, **kw}
         return_steps = scfg.pop("return_steps", False)
+        ids = noise_ids(batch, scfg.pop("noise", "frame"))  # (B,) what keys each row's noise
         out = refine(
-            self.refiner, batch["pose_2d"], y_bar, self.diffusion, sample_ids=batch["index"],
+            self.refiner, batch["pose_2d"], y_bar, self.diffusion, sample_ids=ids,
             return_steps=return_steps, y_bar_flipped=y_bar_flipped, **sampler_kwargs(scfg),
         )
         hyps, steps = out if return_steps else (out, None)
