@@ -1,5 +1,5 @@
-# Multi-hypothesis DDIM refinement (docs/method.md#diffusion). Every key but `stop` is a keyword argument of
-# drpose.diffusion.refine, so callers pass the group as `refine(..., **cfg.sampler)`.
+# Multi-hypothesis DDIM refinement (docs/method.md#diffusion). Every key but `stop` and `noise` is a keyword argument
+# of drpose.diffusion.refine; DRPoseModule.hypotheses turns `noise` into the rows' noise ids (sample_ids).
 method: ddim        # the sampling algorithm: a name in drpose.diffusion.SAMPLERS
 H: 10               # hypotheses per sample (independent noises sharing x and y_bar)
 K: 1                # DDIM steps (grid reversed(linspace(-1, T-1, K+1).int()))

@@ -417,8 +417,10 @@ def test_sampler_configs_are_refine_keywords():
     single = OmegaConf.merge(default, OmegaConf.load(REPO / "conf" / "sampler" / "single.yaml"))
     single.pop("defaults")
     for cfg in (default, single):
-        # `stop` picks the reported step (drpose.evaluation.stopping_step) and is taken out before refine is called.
-        unknown = [k for k in cfg if k != "stop" and (k not in params or params[k].kind is not inspect.Parameter.KEYWORD_ONLY)]
+        # `stop` picks the reported step (drpose.evaluation.stopping_step) and `noise` the ids that key the noise
+        # (drpose.lit.drpose_module.noise_ids): both are taken out before refine is called.
+        unknown = [k for k in cfg if k not in ("stop", "noise")
+                   and (k not in params or params[k].kind is not inspect.Parameter.KEYWORD_ONLY)]
         assert unknown == []
     assert (single.H, single.K) == (1, 1)
 
