@@ -157,9 +157,10 @@ def lift(module: Any, frames: Any, x: torch.Tensor, camera: torch.Tensor, weight
         if module.refiner is None:
             hyps = initial[:, None]
         else:  # global frame indices: the sampler's noise does not depend on the batching
-            n = len(initial)  # the input is one sequence (clip 0, camera 0) for sampler.noise=sequence
+            n = len(initial)
+            one_sequence = torch.zeros(n, dtype=torch.int64, device=x.device)  # clip 0, camera 0 (sampler.noise)
             batch = {"pose_2d": x[sl], "index": torch.arange(s, s + n, device=x.device), "root": root,
-                     "camera": camera[sl], "clip": x.new_zeros(n, dtype=torch.int64), "view": x.new_zeros(n, dtype=torch.int64)}
+                     "camera": camera[sl], "clip": one_sequence, "view": one_sequence}
             hyps, _ = module.hypotheses(batch, y_bar, y_bar_flipped, **sampler.refine_kwargs())
         refined = aggregate_jpma(hyps, x[sl], root, camera[sl]) if cfg.reduction == "aggregate" else average(hyps)
         seconds["refiner"] += time.perf_counter() - start
