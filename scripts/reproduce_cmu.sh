@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
 # make reproduce-cmu: the CMU benchmark from scratch (docs/results.md). For each protocol (PROTOCOLS:
-# detected and ground-truth 2D) and seed (SEEDS, default "1"; SEEDS="1 2 3" for mean ± sd): DC-GCT +
-# SGCT + PRM trained with experiment=cmu (the recipe is conf/experiment/cmu.yaml), its full test set at
-# H=10, K=1 (JPMA), and with SGCT=1 SGCT alone on the same frozen predictor; every kept epoch is chosen
-# on the validation person. For the first seed only: its checkpoints go to checkpoints/cmu/<protocol>/, and
+# detected and ground-truth 2D) and seed (SEEDS, default "1"; SEEDS="1 2 3" for mean ± sd): the recipe
+# trained with experiment=cmu (conf/experiment/cmu.yaml), its full test set at H=10, K=1 (JPMA), and with
+# COMPARE=<refiner ...> (e.g. COMPARE=sgct_prm) each of those refiners trained on the same frozen predictor
+# (files cmu_<kp>_s<seed>_<refiner>*); every kept epoch is chosen on the validation person. For the first seed only: its checkpoints go to checkpoints/cmu/<protocol>/, and
 # for the protocols in TABLE5 (default: detector) the Table 5 grid runs on fixed test subsets, STOP=1 (the
 # default) chooses the DDIM stopping step on the validation person (sampler.stop=fit) and reports K=100
 # both at the last and at that step; TABLE4=1 adds HTNet's Table 4 rows.
@@ -20,7 +20,11 @@ PY=${PY:-.venv/bin/python}
 PROTOCOLS=${PROTOCOLS:-"detector gt"}
 SEEDS=${SEEDS:-1}
 TABLE4=${TABLE4:-0}
-SGCT=${SGCT:-0}                       # 1: also SGCT without the PRM on each seed's predictor
+COMPARE=${COMPARE:-}                   # refiner configs also trained on each seed's frozen predictor
+if [ -n "${SGCT:-}" ]; then  # the switch of rounds 3-4 (docs/results.md's commands of that time)
+  echo "reproduce_cmu.sh: SGCT=$SGCT is no longer read: name the refiners to train beside the recipe, e.g. COMPARE=sgct" >&2
+  exit 2
+fi
 TABLE5=${TABLE5-detector}             # protocols that get the Table 5 grid (first seed); TABLE5= for none
 H10=${H10:-1}                         # 1: each seed's full test set at H=10, K=1
 STOP=${STOP:-1}
@@ -46,7 +50,7 @@ timing=$RESULTS/reproduce_timing.csv
 dirty=$(git status --porcelain -- src conf scripts 2>/dev/null | head -1)
 {
   echo "# scripts/reproduce_cmu.sh, started $(date -u +%FT%TZ) at commit $(git rev-parse --short HEAD 2>/dev/null || echo '?')${dirty:+ with uncommitted changes in src/, conf/ or scripts/}"
-  echo "# PROTOCOLS=$PROTOCOLS SEEDS=$SEEDS SGCT=$SGCT TABLE5=$TABLE5 H10=$H10 TABLE4=$TABLE4 STOP=$STOP SKIP_TRAIN=${SKIP_TRAIN:-0} OMP_NUM_THREADS=$OMP_NUM_THREADS"
+  echo "# PROTOCOLS=$PROTOCOLS SEEDS=$SEEDS COMPARE=$COMPARE TABLE5=$TABLE5 H10=$H10 TABLE4=$TABLE4 STOP=$STOP SKIP_TRAIN=${SKIP_TRAIN:-0} OMP_NUM_THREADS=$OMP_NUM_THREADS"
   echo "reproduce_timing.csv"
 } > "$manifest"
 echo "protocol,seed,run,stage,seconds,finished" > "$timing"
@@ -89,21 +93,24 @@ table5() {  # table5 <protocol> <K> <limit> <name> <overrides...>: one H sweep, 
   log_time "$kp" "$seed" "$sweep" "table5" $((SECONDS - start))
 }
 
-seed_run() {  # seed_run <protocol> <seed> <name>: one seed's training, its H=1 files and its H=10 test
-  local kp=$1 seed=$2 name=$3 run=$RUNS/${3}_s$2
-  # the H=10 test on data=cmu's test split; a temporal checkpoint keeps its own data config (its window)
+h10() {  # h10 <protocol> <seed> <run dir> <name>: the run's full test set at H=10, K=1, kept as <name>.json
+  local kp=$1 seed=$2 run=$3 start=$SECONDS
+  # data=cmu's test split; a temporal checkpoint keeps its own data config (its window)
   local data=(data=cmu data.keypoints="$kp")
   [ "${EXPERIMENT:-cmu}" = cmu ] || data=(data.keypoints="$kp")
+  # shellcheck disable=SC2086  # EVAL_ARGS is a list of overrides
+  $PY eval.py ckpt_path="$run/checkpoints/refiner/refiner.ckpt" "${data[@]}" sampler.H=10 \
+    sampler.K=1 hydra.run.dir="$run/h10k1" "${QUIET[@]}" $EVAL_ARGS
+  keep "$run/h10k1/results.json" "$4.json"
+  log_time "$kp" "$seed" "$run/h10k1" "test H=10" $((SECONDS - start))
+}
+
+seed_run() {  # seed_run <protocol> <seed> <name>: one seed's training, its H=1 files and its H=10 test
+  local kp=$1 seed=$2 name=$3 run=$RUNS/${3}_s$2
   train_run "$kp" "$seed" "$run" "cmu_${name}_s${seed}_h1k1"
   keep "$run/per_action.csv" "cmu_${name}_s${seed}_h1k1_per_action.csv"
-  if [ "$H10" = 1 ]; then
-    local start=$SECONDS
-    # shellcheck disable=SC2086  # EVAL_ARGS is a list of overrides
-    $PY eval.py ckpt_path="$run/checkpoints/refiner/refiner.ckpt" "${data[@]}" sampler.H=10 \
-      sampler.K=1 hydra.run.dir="$run/h10k1" "${QUIET[@]}" $EVAL_ARGS
-    keep "$run/h10k1/results.json" "cmu_${name}_s${seed}_h10k1.json"
-    log_time "$name" "$seed" "$run/h10k1" "test H=10" $((SECONDS - start))
-  fi
+  [ "$H10" = 1 ] && h10 "$kp" "$seed" "$run" "cmu_${name}_s${seed}_h10k1"
+  return 0
 }
 
 for kp in $PROTOCOLS; do
@@ -119,11 +126,13 @@ for kp in $PROTOCOLS; do
           "$RUNS/$kp-temporal_s$seed/checkpoints/refiner/refiner.ckpt" "$CKPTS/$kp-temporal/"
       fi
     fi
-    if [ "$SGCT" = 1 ]; then
+    for refiner in $COMPARE; do
       predictor="$(cd "$run" && pwd)/checkpoints/predictor/predictor.ckpt"
-      train_run "$kp" "$seed" "$RUNS/${kp}_s${seed}_sgct" "cmu_${kp}_s${seed}_sgct" refiner=sgct \
+      name=cmu_${kp}_s${seed}_$refiner
+      train_run "$kp" "$seed" "$RUNS/${kp}_s${seed}_$refiner" "$name" refiner="$refiner" \
         stages.predictor.ckpt="$predictor"
-    fi
+      [ "$H10" = 1 ] && h10 "$kp" "$seed" "$RUNS/${kp}_s${seed}_$refiner" "${name}_h10k1"
+    done
     [ "$first" = 1 ] || continue
     first=0
     mkdir -p "$CKPTS/$kp"

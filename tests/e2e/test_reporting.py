@@ -19,7 +19,10 @@ def test_selection_validation_file_and_objective(tmp_path):
                                       "stages.predictor.max_epochs=2", "stages.refiner.max_epochs=2"])
     results = train(cfg)
     run = tmp_path / "train_run"
-    assert json.loads((run / "results.json").read_text())["selection"] == results["selection"]
+    stored = json.loads((run / "results.json").read_text())
+    assert stored["selection"] == results["selection"]
+    # the models the reports label their rows with (drpose.reporting.cmu_tables): this run's config names
+    assert stored["models"] == {"predictor": "mlp", "refiner": "sgct"}
     rows = list(csv.DictReader(validation_csv(run).splitlines()))
     for stage in ("predictor", "refiner"):
         sel = results["selection"][stage]

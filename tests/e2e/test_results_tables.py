@@ -122,7 +122,7 @@ def test_sgct_run_with_another_predictor_is_refused(tmp_path):
     names = _seed_files(tmp_path, 1, 142.0, 133.5, 130.0)
     _write(tmp_path, "cmu_detector_s1_sgct.json", _run(141.0, 133.5))
     _manifest(tmp_path, names)
-    with pytest.raises(ValueError, match="seed 1 of protocol detector: the SGCT run has another initial predictor"):
+    with pytest.raises(ValueError, match="seed 1 of protocol detector: its refiners were trained on different initial predictors"):
         main([str(tmp_path)])
 
 
@@ -153,5 +153,44 @@ def test_temporal_protocol_gets_its_own_section_with_smoothness(tmp_path, capsys
     out = capsys.readouterr().out
     assert "## Detected 2D, temporal (TCN, 27 frames)" in out and "## Detected 2D (headline)" not in out
     assert "| TCN (27 frames) (initial predictor) | 141.5 ± 0.7" in out  # sd of (141, 142) = 0.707
-    assert "| refined | 131.5 ± 0.7 | 21.0 ± 1.4 | 32.0 ± 2.8 |" in out
-    assert "| initial predictor | 141.5 ± 0.7 | 17.0 ± 1.4 | 26.0 ± 2.8 |" in out
+    assert "| refined (TCN (27 frames) + SGCT + PRM (DRPose)) | 131.5 ± 0.7 | 21.0 ± 1.4 | 32.0 ± 2.8 |" in out
+    assert "| initial predictor (TCN (27 frames)) | 141.5 ± 0.7 | 17.0 ± 1.4 | 26.0 ± 2.8 |" in out
+
+
+def _stored(res: dict, refiner: str) -> dict:
+    return {**res, "models": {"predictor": "dcgct", "refiner": refiner}}
+
+
+def test_rows_are_labelled_by_the_refiner_each_file_stores(tmp_path, capsys):
+    """A recipe of SGCT alone (h1k1 stores refiner sgct) with SGCT + PRM beside it (COMPARE=sgct_prm): the
+    values go to the rows their files' stored refiners name, whatever the role in the file name."""
+    names = []
+    for seed, (sgct, prm) in zip((1, 2), ((126.0, 130.0), (128.0, 133.0))):
+        names += [_write(tmp_path, f"cmu_detector_s{seed}_h1k1.json", _stored(_run(140.0, sgct), "sgct")),
+                  _write(tmp_path, f"cmu_detector_s{seed}_sgct_prm.json", _stored(_run(140.0, prm), "sgct_prm"))]
+        (tmp_path / f"cmu_detector_s{seed}_h1k1_per_action.csv").write_text("action,n,initial/mpjpe,j_agg/mpjpe\nJump,30,140,126\n")
+        names.append(f"cmu_detector_s{seed}_h1k1_per_action.csv")
+        h10 = {f"j_agg/{m}": prm - 2 + d for m, d in (("mpjpe", 0), ("mpjpe_framewise", 5), ("p_mpjpe", -40))}
+        names.append(_write(tmp_path, f"cmu_detector_s{seed}_sgct_prm_h10k1.json", {**h10, "n_samples": 30}))
+    _manifest(tmp_path, names)
+    assert main([str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "the recipe (`cmu_detector_s<seed>_h1k1.json`): DC-GCT + SGCT" in out
+    assert "| DC-GCT + SGCT | 127.0 ± 1.4 (132.0 ± 1.4) |" in out  # mean of 126, 128; sd sqrt(2)
+    assert "| DC-GCT + SGCT + PRM (DRPose) | 131.5 ± 2.1 (136.5 ± 2.1) |" in out  # 130, 133: sd 3/sqrt(2)
+    assert "| DC-GCT + SGCT + PRM (DRPose) − DC-GCT + SGCT | +4.0 +5.0 | 4.5 ± 0.7 |" in out
+    assert "DC-GCT + SGCT + PRM (DRPose) at H=10, K=1, 30 test poses, seeds 1 2:" in out
+    assert "| Aggregate (J-Agg, JPMA) | 129.5 ± 2.1" in out
+
+
+def test_a_file_whose_stored_refiner_contradicts_its_name_is_refused(tmp_path):
+    names = [_write(tmp_path, "cmu_detector_s1_h1k1.json", _stored(_run(140.0, 126.0), "sgct")),
+             _write(tmp_path, "cmu_detector_s1_sgct_prm.json", _stored(_run(140.0, 130.0), "sgct"))]
+    _manifest(tmp_path, names)
+    with pytest.raises(ValueError, match="cmu_detector_s1_sgct_prm.json: its results.json stores refiner 'sgct'"):
+        main([str(tmp_path)])
+    _write(tmp_path, "cmu_detector_s1_sgct_prm.json", _stored(_run(140.0, 130.0), "sgct_prm"))
+    names.append(_write(tmp_path, "cmu_detector_s1_sgct.json", _stored(_run(140.0, 126.5), "sgct")))
+    _manifest(tmp_path, names)
+    with pytest.raises(ValueError, match="has two runs of refiner 'sgct'"):
+        main([str(tmp_path)])

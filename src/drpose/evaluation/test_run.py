@@ -64,6 +64,7 @@ def run_test(module: DRPoseModule, datamodule: L.LightningDataModule, ckpt: Stor
         "reported_step": "last sampling step (no selection on the test set)",
         "oracle_keys": "oracle_* use the ground truth to pick hypotheses: upper bounds, not deployable",
         "selection": read_selection(ckpt.raw, ckpt.path),
+        "models": models_of(ckpt, refined),
         "provenance": provenance(datamodule),
         "checkpoint": str(ckpt.path),
         **extra,
@@ -85,6 +86,13 @@ def run_test(module: DRPoseModule, datamodule: L.LightningDataModule, ckpt: Stor
             log_table(lg, table)
         log.info("results: %s", {k: round(v, 2) for k, v in flat.items() if isinstance(v, float) and k.endswith("mpjpe")})
     return results
+
+
+def models_of(ckpt: StoredCheckpoint, refined: bool) -> dict[str, str]:
+    """The predictor and refiner config names of the evaluated checkpoint (``refiner``: none for the predictor
+    alone): what the reports label their rows with."""
+    return {"predictor": str(ckpt.cfg["predictor"]["name"]),
+            "refiner": str(ckpt.cfg["refiner"]["name"]) if refined else "none"}
 
 
 def store_fitted(ckpt: StoredCheckpoint, entry: dict[str, Any], run_dir: Path) -> Path:

@@ -3,10 +3,12 @@
 
 The folder's ``manifest.txt`` (written afresh by scripts/reproduce_cmu.sh) lists the files of that
 invocation, and only those are read, so committed files of earlier runs never mix in; without a manifest
-every ``cmu_*`` file of the folder is read (said in the output). File names, per protocol ``kp``:
-``cmu_<kp>_s<seed>_h1k1.json`` (DC-GCT + SGCT + PRM), ``cmu_<kp>_s<seed>_sgct.json`` (SGCT on the same
-frozen predictor), ``cmu_<kp>_s<seed>_h10k1.json`` (the first at H=10, K=1), ``cmu_<kp>_s<seed>_{h1k1,sgct}_val.csv`` (validation MPJPE of every epoch, the kept one
-marked), ``cmu_<kp>_table4_htnet_{sgct_prm,sgct}.json``, ``cmu_<kp>_table5_K<K>.csv``.
+every ``cmu_*`` file of the folder is read (said in the output). File names, per protocol ``kp`` and seed:
+``cmu_<kp>_s<seed>_h1k1.json`` (the recipe, ``experiment=cmu``), ``cmu_<kp>_s<seed>_<refiner>.json`` (another
+refiner on the same frozen predictor, ``COMPARE=<refiner>``), each with ``_h10k1.json`` (H=10, K=1) and
+``_val.csv`` (validation MPJPE of every epoch, the kept one marked) after its name; ``cmu_<kp>_table4_htnet_{sgct_prm,sgct}.json``,
+``cmu_<kp>_table5_K<K>.csv``. Rows are labelled with the models each results.json stores (``models``); files
+written before that key existed (round 4 and earlier) follow the names of that time: ``h1k1`` is SGCT + PRM.
 Helpers for the script: ``--validation RUN_DIR`` prints a run's validation CSV, ``--stage-times RUN_DIR
 SECONDS`` its per-stage wall times.
 """
@@ -18,6 +20,7 @@ import csv
 import json
 import re
 import statistics
+from dataclasses import dataclass
 from pathlib import Path
 
 from drpose.cli.user_errors import OneLineArgumentParser, reports_user_errors
@@ -28,9 +31,9 @@ PROTOCOLS = {"detector": "Detected 2D (headline)", "gt": "Ground-truth 2D",
              # scripts/reproduce_cmu.sh TEMPORAL=1: experiment=cmu_temporal, the TCN over 27 frames (docs/temporal.md)
              "detector-temporal": "Detected 2D, temporal (TCN, 27 frames)",
              "gt-temporal": "Ground-truth 2D, temporal (TCN, 27 frames)"}
-HEADLINE = (("initial", "h1k1", "DC-GCT (initial predictor)", "predictor"),
-            ("j_agg", "sgct", "DC-GCT + SGCT", "refiner"),
-            ("j_agg", "h1k1", "DC-GCT + SGCT + PRM (DRPose)", "refiner"))
+PREDICTOR_LABELS = {"dcgct": "DC-GCT", "htnet": "HTNet", "tcn": "TCN (27 frames)"}
+REFINER_LABELS = {"sgct": "SGCT", "sgct_prm": "SGCT + PRM (DRPose)"}  # also the order of the rows
+RECIPE = "h1k1"  # the role (file name part) of each seed's recipe run
 
 
 def _f(v) -> str:
@@ -88,33 +91,81 @@ def selected_val(files: Files, name: str, stage: str) -> float | None:
     return float(rows[0]["val_mpjpe"]) if rows else None
 
 
-def model_label(label: str, kp: str) -> str:
-    """A HEADLINE label for protocol ``kp``: the temporal protocols' initial predictor is the TCN."""
-    return label.replace("DC-GCT", "TCN (27 frames)") if kp.endswith("-temporal") else label
+@dataclass(frozen=True)
+class Run:
+    """One trained refiner of a seed: ``role`` is its file name part (``h1k1``: the recipe; else its refiner)."""
+
+    kp: str
+    seed: int
+    role: str
+    result: dict
+    predictor: str
+    refiner: str
+
+    def name(self, suffix: str) -> str:
+        """The run's file with ``suffix``: ``.json``, ``_val.csv``, ``_h10k1.json`` or ``_per_action.csv``."""
+        if suffix == "_h10k1.json" and self.role == RECIPE:
+            return f"cmu_{self.kp}_s{self.seed}_h10k1.json"
+        return f"cmu_{self.kp}_s{self.seed}_{self.role}{suffix}"
+
+    @property
+    def predictor_label(self) -> str:
+        return PREDICTOR_LABELS.get(self.predictor, self.predictor)
+
+    @property
+    def label(self) -> str:
+        return f"{self.predictor_label} + {REFINER_LABELS.get(self.refiner, self.refiner)}"
+
+
+def stored_models(result: dict, role: str, kp: str) -> tuple[str, str]:
+    """(predictor, refiner) of a results file: its ``models``; for files written before results.json stored
+    them, the names scripts/reproduce_cmu.sh gave then (``h1k1``: DC-GCT or, temporal, TCN + SGCT + PRM)."""
+    if "models" in result:
+        return result["models"]["predictor"], result["models"]["refiner"]
+    return ("tcn" if kp.endswith("-temporal") else "dcgct"), ("sgct_prm" if role == RECIPE else role)
+
+
+def seed_runs(files: Files, kp: str, seed: int) -> dict[str, Run]:
+    """{refiner: Run} of one seed: the recipe and every refiner trained beside it on its frozen predictor."""
+    runs: dict[str, Run] = {}
+    for role in (RECIPE, *REFINER_LABELS):
+        name = f"cmu_{kp}_s{seed}_{role}.json"
+        if not files.has(name):
+            continue
+        result = files.json(name)
+        predictor, refiner = stored_models(result, role, kp)
+        if role != RECIPE and refiner != role:
+            raise ValueError(f"{files.folder}/{name}: its results.json stores refiner {refiner!r}, its name says {role!r}")
+        if refiner in runs:
+            raise ValueError(f"{files.folder}: seed {seed} of protocol {kp} has two runs of refiner {refiner!r} "
+                             f"({runs[refiner].name('.json')} and {name})")
+        runs[refiner] = Run(kp, seed, role, result, predictor, refiner)
+    initial = {round(r.result["initial/mpjpe"], 9) for r in runs.values()}
+    if len(initial) > 1:
+        raise ValueError(f"{files.folder}: seed {seed} of protocol {kp}: its refiners were trained on different "
+                         f"initial predictors (initial MPJPE {sorted(initial)})")
+    order = list(REFINER_LABELS)
+    return dict(sorted(runs.items(), key=lambda kv: order.index(kv[0]) if kv[0] in order else len(order)))
 
 
 def headline(files: Files, kp: str) -> str:
-    """Initial, SGCT and SGCT + PRM at H=1, K=1 over the seeds: mean ± sd (frame-wise mean in brackets)."""
+    """The initial predictor and each refiner at H=1, K=1 over the seeds: mean ± sd (frame-wise mean in brackets)."""
     seeds = files.seeds(kp)
-    runs = {s: {r: files.json(f"cmu_{kp}_s{s}_{r}.json") for r in ("h1k1", "sgct") if files.has(f"cmu_{kp}_s{s}_{r}.json")}
-            for s in seeds}
-    for s, by in runs.items():
-        initial = {round(run["initial/mpjpe"], 9) for run in by.values()}
-        if len(initial) > 1:
-            raise ValueError(f"{files.folder}: seed {s} of protocol {kp}: the SGCT run has another initial predictor "
-                             f"than the SGCT + PRM run (initial MPJPE {sorted(initial)})")
-    n = files.json(f"cmu_{kp}_s{seeds[0]}_h1k1.json")["n_samples"]
-    lines = [f"H=1, K=1, {n} test poses, seeds {' '.join(map(str, seeds))}:", "",
+    runs = {s: seed_runs(files, kp, s) for s in seeds}
+    recipe = runs[seeds[0]]
+    first = next(r for r in recipe.values() if r.role == RECIPE)
+    lines = [f"H=1, K=1, {first.result['n_samples']} test poses, seeds {' '.join(map(str, seeds))}; the recipe "
+             f"(`cmu_{kp}_s<seed>_h1k1.json`): {first.label}", "",
              "| model | MPJPE | P-MPJPE | validation MPJPE (selection) | seeds |", "|---|---|---|---|---|"]
+    rows = [(f"{first.predictor_label} (initial predictor)", "initial", "predictor", {s: by[first.refiner] for s, by in runs.items() if first.refiner in by})]
+    refiners = list(dict.fromkeys(ref for by in runs.values() for ref in by))
+    rows += [(next(by[ref] for by in runs.values() if ref in by).label, "j_agg", "refiner",
+              {s: by[ref] for s, by in runs.items() if ref in by}) for ref in refiners]
     per_seed: dict[str, dict[int, float]] = {}
-    for mode, run, label, stage in HEADLINE:
-        label = model_label(label, kp)
-        have = [s for s in seeds if run in runs[s]]
-        if not have:
-            continue
-        get = lambda key: [runs[s][run][key] for s in have]  # noqa: E731
-        val = [v for s in have if (v := selected_val(files, f"cmu_{kp}_s{s}_{run}_val.csv", stage)) is not None]
-        per_seed[label] = {s: runs[s][run][f"{mode}/mpjpe"] for s in have}
+    for label, mode, stage, have in rows:
+        get = lambda key: [run.result[key] for run in have.values()]  # noqa: E731
+        val = [v for run in have.values() if (v := selected_val(files, run.name("_val.csv"), stage)) is not None]
+        per_seed[label] = {s: run.result[f"{mode}/mpjpe"] for s, run in have.items()}
         lines.append(f"| {label} | {mean_sd(get(f'{mode}/mpjpe'))} ({mean_sd(get(f'{mode}/mpjpe_framewise'))}) | "
                      f"{mean_sd(get(f'{mode}/p_mpjpe'))} ({mean_sd(get(f'{mode}/p_mpjpe_framewise'))}) | "
                      f"{mean_sd(val)} | {len(have)} |")
@@ -123,9 +174,11 @@ def headline(files: Files, kp: str) -> str:
     if len(seeds) > 1:
         lines += ["Paired differences over the seeds (same seed, same frozen predictor), MPJPE:", "",
                   "| difference | per seed | mean ± sd |", "|---|---|---|"]
-        labels = [model_label(h[2], kp) for h in HEADLINE]
-        for a, b in ((labels[1], labels[0]), (labels[2], labels[0]), (labels[2], labels[1])):
-            common = sorted(set(per_seed.get(a, {})) & set(per_seed.get(b, {})))
+        labels = [row[0] for row in rows]
+        pairs = [(a, labels[0]) for a in labels[1:]] + [(labels[j], labels[i]) for i in range(1, len(labels))
+                                                          for j in range(i + 1, len(labels))]
+        for a, b in pairs:
+            common = sorted(set(per_seed[a]) & set(per_seed[b]))
             if len(common) > 1:
                 d = [per_seed[a][s] - per_seed[b][s] for s in common]
                 lines.append(f"| {a} − {b} | {' '.join(f'{v:+.1f}' for v in d)} | {mean_sd(d)} |")
@@ -140,9 +193,10 @@ def smoothness(files: Files, kp: str) -> str:
     if not seeds:
         return ""
     runs = [files.json(f"cmu_{kp}_s{s}_h1k1.json") for s in seeds]
+    recipe = next(r for r in seed_runs(files, kp, seeds[0]).values() if r.role == RECIPE)
     lines = [f"Smoothness at H=1, K=1, seeds {' '.join(map(str, seeds))} (root-relative, within each clip and camera):",
              "", "| model | MPJPE (mm) | MPJVE (mm/frame) | acceleration error (mm/frame²) |", "|---|---|---|---|"]
-    for mode, label in (("initial", "initial predictor"), ("p_agg", "refined")):
+    for mode, label in (("initial", f"initial predictor ({recipe.predictor_label})"), ("p_agg", f"refined ({recipe.label})")):
         get = lambda m: [r[f"{mode}/{m}"] for r in runs]  # noqa: E731
         lines.append(f"| {label} | {mean_sd(get('mpjpe'))} | {mean_sd(get('mpjve'))} | {mean_sd(get('accel_error'))} |")
     lines += ["", "Action-wise means, mean ± sd over the seeds.", ""]
@@ -150,22 +204,26 @@ def smoothness(files: Files, kp: str) -> str:
 
 
 def multi_hypothesis(files: Files, kp: str) -> str:
-    """DRPose at H=10, K=1 on the full test set over the seeds (``cmu_<kp>_s<seed>_h10k1.json``): every reduction."""
-    have = [s for s in files.seeds(kp) if files.has(f"cmu_{kp}_s{s}_h10k1.json")]
-    if not have:
-        return ""
-    runs = [files.json(f"cmu_{kp}_s{s}_h10k1.json") for s in have]
-    lines = [f"DC-GCT + SGCT + PRM at H=10, K=1, {runs[0]['n_samples']} test poses, seeds {' '.join(map(str, have))}:", "",
-             "| reduction | MPJPE | P-MPJPE | per seed |", "|---|---|---|---|"]
-    for key, name in REDUCTION_NAMES.items():
-        if f"{key}/mpjpe" not in runs[0]:
+    """Each refiner at H=10, K=1 on the full test set over the seeds (its ``_h10k1.json``): every reduction."""
+    out = []
+    by_seed = [seed_runs(files, kp, s) for s in files.seeds(kp)]
+    for ref in dict.fromkeys(ref for by in by_seed for ref in by):
+        runs = [by[ref] for by in by_seed if ref in by and files.has(by[ref].name("_h10k1.json"))]
+        if not runs:
             continue
-        get = lambda m: [r[f"{key}/{m}"] for r in runs]  # noqa: E731
-        label = f"*{name.table_label}*" if name.oracle else name.table_label
-        lines.append(f"| {label} | {mean_sd(get('mpjpe'))} ({mean_sd(get('mpjpe_framewise'))}) | {mean_sd(get('p_mpjpe'))} | "
-                     f"{' / '.join(f'{v:.1f}' for v in get('mpjpe'))} |")
-    lines += ["", "Last sampling step; oracle rows pick hypotheses with the ground truth (upper bounds, not results).", ""]
-    return "\n".join(lines) + "\n"
+        results = [files.json(run.name("_h10k1.json")) for run in runs]
+        lines = [f"{runs[0].label} at H=10, K=1, {results[0]['n_samples']} test poses, seeds "
+                 f"{' '.join(str(run.seed) for run in runs)}:", "", "| reduction | MPJPE | P-MPJPE | per seed |", "|---|---|---|---|"]
+        for key, name in REDUCTION_NAMES.items():
+            if f"{key}/mpjpe" not in results[0]:
+                continue
+            get = lambda m: [r[f"{key}/{m}"] for r in results]  # noqa: E731
+            label = f"*{name.table_label}*" if name.oracle else name.table_label
+            lines.append(f"| {label} | {mean_sd(get('mpjpe'))} ({mean_sd(get('mpjpe_framewise'))}) | {mean_sd(get('p_mpjpe'))} | "
+                         f"{' / '.join(f'{v:.1f}' for v in get('mpjpe'))} |")
+        lines += ["", "Last sampling step; oracle rows pick hypotheses with the ground truth (upper bounds, not results).", ""]
+        out.append("\n".join(lines) + "\n")
+    return "\n".join(out)
 
 
 def per_category(files: Files, kp: str, seed: int) -> str:
@@ -177,11 +235,11 @@ def per_category(files: Files, kp: str, seed: int) -> str:
 
 def ablation_rows(files: Files, kp: str, seed: int) -> list[dict]:
     """Table 4 rows; refiner=none is the frozen predictor of that predictor's runs (the same in each)."""
-    sources = {("dcgct", "sgct_prm"): f"cmu_{kp}_s{seed}_h1k1.json", ("dcgct", "sgct"): f"cmu_{kp}_s{seed}_sgct.json",
-               ("htnet", "sgct_prm"): f"cmu_{kp}_table4_htnet_sgct_prm.json", ("htnet", "sgct"): f"cmu_{kp}_table4_htnet_sgct.json"}
+    htnet = {ref: f"cmu_{kp}_table4_htnet_{ref}.json" for ref in ("sgct", "sgct_prm")}
+    groups = {"dcgct": {ref: run.result for ref, run in seed_runs(files, kp, seed).items() if run.predictor == "dcgct"},
+              "htnet": {ref: files.json(name) for ref, name in htnet.items() if files.has(name)}}
     rows = []
-    for pred in ("dcgct", "htnet"):
-        found = {ref: files.json(sources[(pred, ref)]) for ref in ("sgct", "sgct_prm") if files.has(sources[(pred, ref)])}
+    for pred, found in groups.items():
         if not found:
             continue
         initial = {run["initial/mpjpe"] for run in found.values()}
