@@ -1,7 +1,7 @@
 # @package _global_
 # The CMU benchmark recipe (experiment=cmu) with the temporal predictor (docs/temporal.md): everything as
-# experiment=cmu except predictor=tcn over a window of data.window frames (27: filter_widths [3, 3, 3]) and no
-# training augmentation.
+# experiment=cmu except predictor=tcn over a window of data.window frames (27: filter_widths [3, 3, 3]), the
+# refiner conditioned on the same window's 2D (refiner.window) and no training augmentation.
 #   python train.py experiment=cmu_temporal data.keypoints=detector
 #   python train.py experiment=cmu_temporal data.causal=true                   # no future frame
 #   python train.py experiment=cmu_temporal data.window=81 predictor.filter_widths=[3,3,3,3]
@@ -16,3 +16,5 @@ defaults:
 task_name: cmu_temporal
 data:
   window: 27
+refiner:
+  window: ${data.window}   # the SGCT's 2D condition: the window's frames (refiner.window=1: the centre frame only)

@@ -1,4 +1,5 @@
-"""predict.py with a temporal checkpoint (a tiny TCN, receptive field 9): one output entry per input frame,
+"""predict.py with a temporal checkpoint (a tiny TCN, receptive field 9, and a refiner conditioned on the same
+9-frame windows, as experiment=cmu_temporal): one output entry per input frame,
 windows that restart at a gap of absent frames, the same numbers as an offline evaluation of the same
 windows, and with causal=true no output frame that changes when a later frame's 2D does."""
 
@@ -23,7 +24,8 @@ def train_tcn(tmp_path_factory, causal: bool):
 
     tmp = tmp_path_factory.mktemp(f"tcn_{'causal' if causal else 'centred'}")
     temporal = ["predictor=tcn", "predictor.channels=16", "predictor.filter_widths=[3,3]", "data.window=9",
-                f"data.causal={str(causal).lower()}", "refiner=sgct", "refiner.num_layers=1", "threads=1"]
+                f"data.causal={str(causal).lower()}", "refiner=sgct", "refiner.num_layers=1", "refiner.window=9",
+                "threads=1"]
     return train(compose("train", tmp, [*TINY, *temporal]))["checkpoint"]
 
 
@@ -152,11 +154,12 @@ def test_predict_equals_an_offline_evaluation_of_the_same_windows(tmp_path, caus
     x = normalize_for_model(filled.xy, WIDTH, HEIGHT)  # (N, 17, 2)
     module, _ = load_drpose(ckpt)
     assert module.predictor.receptive_field == 9 and module.predictor.causal == causal
+    assert module.refiner.window == 9 and module.refiner.causal == causal
     present = ~filled.missing.all(axis=1) & (np.arange(N) >= 2 if causal else True)  # (N,)
     windows = torch.as_tensor(offline_windows(x, present, 9, causal))  # (N, 9, 17, 2)
     with torch.no_grad():
         pred = module.conditioning(windows)
-        batch = {"pose_2d": torch.as_tensor(x), "index": torch.arange(N)}
+        batch = {"pose_2d": torch.as_tensor(x), "pose_2d_window": windows, "index": torch.arange(N)}
         kw = SamplerSettings(H=2, K=2).refine_kwargs()
         hyps, _ = module.hypotheses(batch, pred.y_bar, pred.y_bar_flipped, **kw)  # (N, 2, 17, 3)
     np.testing.assert_allclose(out["initial"], pred.initial.numpy() * 1000, atol=1e-3)
@@ -185,9 +188,9 @@ def test_centred_windows_restart_at_a_gap_and_keep_every_frame(tmp_path, centred
 def test_short_sequence_and_causal_option_mistakes(tmp_path, causal_tcn, centred_tcn):
     xy, conf = sequence(3)  # shorter than the receptive field: the edge frames repeat
     assert run(tmp_path / "short", centred_tcn, xy, conf)["pose_3d"].shape == (3, 17, 3)
-    with pytest.raises(UserError, match="causal=true: .* is a centred temporal predictor"):
+    with pytest.raises(UserError, match="causal=true: .* has a centred temporal predictor"):
         run(tmp_path / "a", centred_tcn, xy, conf, "causal=true")
-    with pytest.raises(UserError, match="causal=false: .* is a causal temporal predictor"):
+    with pytest.raises(UserError, match="causal=false: .* has a causal temporal predictor"):
         run(tmp_path / "b", causal_tcn, xy, conf, "causal=false")
     centred_smoother = with_smoother(tmp_path, causal_tcn, CENTRED_SAVGOL)
     with pytest.raises(UserError, match=r"smooth=val with causal=true: the stored smoother \(savgol\)"):
@@ -203,5 +206,14 @@ def test_a_causal_mismatch_fails_before_the_detector(tmp_path, causal_tcn):
     video.write_bytes(b"never decoded")
     cfg = compose("predict", tmp_path, [f"input={video}", f"ckpt_path={causal_tcn}", "causal=false",
                                         f"detector.python={tmp_path / 'no-env' / 'bin' / 'python'}"])
-    with pytest.raises(UserError, match="causal=false: .* is a causal temporal predictor"):
+    with pytest.raises(UserError, match="causal=false: .* has a causal temporal predictor"):
         predict(cfg)
+
+
+def test_export_refuses_a_checkpoint_that_reads_windows(tmp_path, causal_tcn):
+    from drpose.export.cli import export
+
+    with pytest.raises(UserError, match="its predictor reads windows of frames and its refiner reads windows of "
+                                        "frames; the exported graphs take one frame's 2D"):
+        export(compose("export", tmp_path, [f"ckpt_path={causal_tcn}", f"out_dir={tmp_path / 'onnx'}"]))
+    assert not (tmp_path / "onnx").exists()

@@ -126,24 +126,30 @@ def test_stage_one_trains_on_windows_and_caches_by_slices() -> None:
     assert plain.shape == mirrored.shape == (7, NUM_JOINTS, 3)
 
 
-def test_a_temporal_predictor_trains_and_evaluates_end_to_end(tmp_path) -> None:
-    """TINY synthetic run with predictor=tcn: both stages train on windows, and eval.py of the checkpoint
-    takes the window from the stored data config and gives the training run's numbers."""
+@pytest.mark.parametrize("models", [
+    ["predictor=tcn", "predictor.channels=16", "predictor.filter_widths=[3,3]", "data.window=9", "refiner=sgct"],
+    ["predictor=mlp", "data.window=3", "refiner=sgct", "refiner.window=3"],  # a window refiner alone
+], ids=["tcn", "window_refiner"])
+def test_a_temporal_model_trains_and_evaluates_end_to_end(tmp_path, models) -> None:
+    """TINY synthetic run with a temporal predictor or a refiner conditioned on 3 frames: both stages train on
+    windows, eval.py of the checkpoint takes the window from the stored data config and gives the training
+    run's numbers, and other windows are refused in one line before the pass."""
     from drpose.cli.eval import evaluate
     from drpose.cli.train import train
 
     from conftest import TINY, compose
 
-    temporal = ["predictor=tcn", "predictor.channels=16", "predictor.filter_widths=[3,3]", "data.window=9",
-                "data.causal=true", "refiner=sgct", "refiner.num_layers=1", "threads=1"]
+    temporal = [*models, "data.causal=true", "refiner.num_layers=1", "threads=1"]
     trained = train(compose("train", tmp_path / "t", [*TINY, *temporal]))
     assert trained["initial/mpjpe"] > 0 and trained["p_agg/mpjpe"] > 0
-    cfg = compose("eval", tmp_path / "e", [f"ckpt_path={trained['checkpoint']}", "sampler.H=2", "sampler.K=2",
-                                           "logger=none", "trainer.enable_progress_bar=false", "eval.figures=0",
-                                           "threads=1"])
-    evaluated = evaluate(cfg)
+    evaluation = [f"ckpt_path={trained['checkpoint']}", "sampler.H=2", "sampler.K=2", "logger=none",
+                  "trainer.enable_progress_bar=false", "eval.figures=0", "threads=1"]
+    evaluated = evaluate(compose("eval", tmp_path / "e", evaluation))
     for key in ("initial/mpjpe", "p_agg/mpjpe", "j_agg/mpjpe"):
         assert evaluated[key] == pytest.approx(trained[key], abs=1e-9), key
+    with pytest.raises(UserError, match="needs data.window|it needs data.window=3 and data.causal=true"):
+        other = [o for o in TINY if o.startswith("data")] + ["data.window=7", "data.causal=true"]
+        evaluate(compose("eval", tmp_path / "w", [*evaluation, *other]))
 
 
 def test_cmu_temporal_recipe_is_the_cmu_recipe_with_a_window(tmp_path) -> None:
@@ -155,8 +161,12 @@ def test_cmu_temporal_recipe_is_the_cmu_recipe_with_a_window(tmp_path) -> None:
     temporal = OmegaConf.to_container(compose("train", tmp_path / "b", ["experiment=cmu_temporal"]), resolve=True)
     assert temporal["predictor"]["name"] == "tcn" and temporal["data"]["window"] == 27
     assert temporal["predictor"]["causal"] is False and temporal["stages"]["predictor"]["loss"] == "mpjpe"
-    for part in ("refiner", "sampler", "diffusion", "optim", "calibration"):
+    for part in ("sampler", "diffusion", "optim", "calibration"):
         assert temporal[part] == single[part], part
+    # the refiner reads the window's 2D: its condition is data.window frames wide, all else as the recipe's
+    assert temporal["refiner"]["window"] == 27 and single["refiner"]["window"] == 1
+    assert {k: v for k, v in temporal["refiner"].items() if k != "window"} == \
+        {k: v for k, v in single["refiner"].items() if k != "window"}
     assert {k: v for k, v in temporal["data"].items() if k not in ("window", "augment")} == \
         {k: v for k, v in single["data"].items() if k not in ("window", "augment")}
     assert temporal["stages"]["refiner"] == single["stages"]["refiner"]
@@ -164,4 +174,4 @@ def test_cmu_temporal_recipe_is_the_cmu_recipe_with_a_window(tmp_path) -> None:
     assert single["augment"]["p"] == 0.5 and single["augment"]["stages"] == ["refiner"]
     assert temporal["augment"]["p"] == 0.0
     causal = compose("train", tmp_path / "c", ["experiment=cmu_temporal", "data.causal=true"])
-    assert causal.predictor.causal is True  # the predictor follows data.causal
+    assert causal.predictor.causal is True and causal.refiner.causal is True  # both follow data.causal

@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 import torch
 
-from drpose.cli.predict_windows import causal_mode, predictor_frames
+from drpose.cli.predict_windows import causal_mode, model_frames
 from drpose.data.windows import run_windows
 from drpose.errors import UserError
 from drpose.inference.framing import person_framing, running_median
 from drpose.inference.missing import fill_absent_frames, fill_missing
-from drpose.models.registry import build_predictor
+from drpose.models.registry import build_predictor, build_refiner
 
 
 def track(n: int = 6) -> tuple[np.ndarray, np.ndarray]:
@@ -88,14 +88,21 @@ def test_causal_option_against_the_checkpoint() -> None:
     tcn = {c: build_predictor("tcn", filter_widths=[3, 3], channels=8, causal=c) for c in (False, True)}
     assert causal_mode(None, mlp, path) is False and causal_mode(True, mlp, path) is True
     assert causal_mode(None, tcn[True], path) is True and causal_mode(None, tcn[False], path) is False
-    with pytest.raises(UserError, match="centred temporal predictor .* 4 later frames"):
+    with pytest.raises(UserError, match="centred temporal predictor \\(windows of 9 frames, it sees 4 later frames"):
         causal_mode(True, tcn[False], path)
     with pytest.raises(UserError, match="leave causal unset"):
         causal_mode(False, tcn[True], path)
     with pytest.raises(UserError, match="expected true, false or null"):
         causal_mode("yes", mlp, path)
+    # a window refiner (refiner.window) decides as a temporal predictor does, beside a single-frame predictor
+    refiner = {c: build_refiner("sgct", dim=8, num_layers=1, num_heads=2, window=5, causal=c) for c in (False, True)}
+    assert causal_mode(None, mlp, path, refiner[True]) is True and causal_mode(None, mlp, path, refiner[False]) is False
+    assert causal_mode(None, mlp, path, build_refiner("sgct", dim=8, num_layers=1, num_heads=2)) is False
+    with pytest.raises(UserError, match="centred window refiner \\(windows of 5 frames, it sees 2 later frames"):
+        causal_mode(True, mlp, path, refiner[False])
     x = torch.randn(5, 17, 2)
-    assert predictor_frames(mlp, x, np.zeros(5, bool), True) is x
-    windows = predictor_frames(tcn[True], x, np.array([False, False, True, False, False]), True)
+    assert model_frames(mlp, x, np.zeros(5, bool), True) is x
+    assert model_frames(refiner[True], x, np.zeros(5, bool), True)[0:5].shape == (5, 5, 17, 2)
+    windows = model_frames(tcn[True], x, np.array([False, False, True, False, False]), True)
     assert len(windows) == 5 and windows[0:5].shape == (5, 9, 17, 2)
     torch.testing.assert_close(windows[4:5][0], x[[3] * 8 + [4]])  # the run 3-4 only

@@ -375,6 +375,22 @@ def test_batched_sgct_equals_naive(diffusion, flip):
     assert rec.rows == ([10] * 6 if flip else [10, 10, 5, 5]) and rec.cond_rows == [n // 5 for n in rec.rows]
 
 
+@pytest.mark.parametrize("flip", [True, False])
+def test_window_refiner_in_refine_equals_naive(diffusion, flip):
+    """A refiner conditioned on 3 frames: refine() gathers and mirrors the (B, T, 17, 2) windows per chunk as
+    the naive loop does per pass (flip mirrors every frame of the window)."""
+    from drpose.models.registry import build_refiner
+
+    torch.manual_seed(0)
+    sgct = build_refiner("sgct_prm", dim=32, num_layers=2, window=3, inference_chunk=8).eval()
+    x, y_bar = 0.5 * torch.randn(3, 3, 17, 2), random_poses(3, 27)
+    a = refine(sgct, x, y_bar, diffusion, H=4, K=2, flip=flip, seed=1, chunk_rows=12)
+    b = refine_naive(sgct, x, y_bar, diffusion, H=4, K=2, flip=flip, seed=1)
+    torch.testing.assert_close(a, b, rtol=0, atol=1e-5)
+    reordered = refine_naive(sgct, x.flip(1), y_bar, diffusion, H=4, K=2, flip=flip, seed=1)
+    assert not torch.allclose(a, reordered)  # the order of the window's frames matters
+
+
 def test_return_steps(diffusion, mlp):
     x, y_bar = random_2d(3, 24), random_poses(3, 25)
     hyps, steps = refine(mlp, x, y_bar, diffusion, H=4, K=5, return_steps=True, chunk_rows=6)

@@ -65,6 +65,8 @@ def test_refiner_parameter_counts() -> None:
     assert n_params(build_refiner("sgct")) == 1_113_002 - PRM_PARAMS
     # The xyz gate has one more output per joint: Linear(1024, 51) instead of (1024, 34).
     assert n_params(build_refiner("sgct_prm", prm_gate="xyz")) == 1_113_002 + 17 * 1024 + 17
+    # A window of T frames widens the 2D condition's ChebConv from 2 to 2T inputs: 3 x 2(T-1) x 96 more weights.
+    assert n_params(build_refiner("sgct", window=27)) == 1_113_002 - PRM_PARAMS + 3 * 2 * 26 * 96
 
 
 @pytest.mark.parametrize("group, counts", [
@@ -410,6 +412,41 @@ def test_refiner_rejects_bad_input() -> None:
         model(y_t, y_bar, torch.zeros(3, 17, 2), t)
     with pytest.raises(ValueError, match=r"t expected shape \(2,\) \(B = 2 from y_t\), got \(2, 1\)"):
         model(y_t, y_bar, x, t[:, None])
+
+
+@pytest.mark.parametrize("causal", [False, True])
+def test_window_refiner_with_only_its_own_frame_weighted_is_the_single_frame_refiner(causal: bool) -> None:
+    """refiner.window=5: the condition's weights of the frames other than the refined one (the centre, causal
+    the last) set to zero give exactly the single-frame SGCT with the own frame's weights; weights on the
+    other frames make them count."""
+    torch.manual_seed(0)
+    single = build_refiner("sgct_prm", dim=32, num_layers=2).eval()
+    windowed = build_refiner("sgct_prm", dim=32, num_layers=2, window=5, causal=causal).eval()
+    own = 4 if causal else 2
+    state = single.state_dict()
+    w = torch.zeros(3, 2 * 5, 32)  # (K + 1, 2T, C): frame t's (x, y) at inputs 2t, 2t + 1
+    w[:, 2 * own : 2 * own + 2] = state["cond_conv.weight"]
+    windowed.load_state_dict({**state, "cond_conv.weight": w})
+    y_t, y_bar, x, t = refiner_inputs(6)
+    window = 0.5 * torch.randn(6, 5, NUM_JOINTS, 2)
+    window[:, own] = x
+    with torch.no_grad():
+        torch.testing.assert_close(windowed(y_t, y_bar, window, t), single(y_t, y_bar, x, t), rtol=0, atol=1e-6)
+        other = window.clone()
+        other[:, (own + 1) % 5] += 0.3
+        torch.testing.assert_close(windowed(y_t, y_bar, other, t), single(y_t, y_bar, x, t), rtol=0, atol=1e-6)
+        windowed.cond_conv.weight.normal_()
+        assert not torch.allclose(windowed(y_t, y_bar, other, t), windowed(y_t, y_bar, window, t))
+    assert windowed.reads_window and not single.reads_window
+
+
+def test_window_refiner_rejects_a_single_frame_and_even_windows() -> None:
+    model = build_refiner("sgct", dim=16, num_layers=1, window=3)
+    y_t, y_bar, x, t = refiner_inputs(2)
+    with pytest.raises(ValueError, match=r"x expected shape \(2, 3, 17, 2\) \(B = 2 from y_t\), got \(2, 17, 2\)"):
+        model(y_t, y_bar, x, t)
+    with pytest.raises(ValueError, match="window must be a positive odd number of frames, got 4"):
+        build_refiner("sgct", window=4)
 
 
 @pytest.mark.slow

@@ -14,7 +14,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from drpose.bench.timing import median_rate
 from drpose.cli.predict import lift
-from drpose.cli.predict_windows import predictor_frames
+from drpose.cli.predict_windows import model_frames, window_of
 from drpose.lit.build import predictor_from_cfg
 from drpose.lit.drpose_module import DRPoseModule
 from drpose.settings import SamplerSettings
@@ -38,14 +38,16 @@ def bench_temporal(module: DRPoseModule, x: torch.Tensor, camera: torch.Tensor, 
     frames: the whole, and apart the lifter (predictor on the windows, root) and the refiner (H=1, JPMA)."""
     sampler = SamplerSettings(H=1, K=int(module.sampler["K"]), chunk_rows=chunk_rows)
     cfg = OmegaConf.create({"batch_size": BATCH, "progress": False, "reduction": "aggregate"})
-    frames = predictor_frames(module.predictor, x, np.zeros(len(x), dtype=bool), causal=False)  # (N, RF, 17, 2)
+    one_run = np.zeros(len(x), dtype=bool)
+    frames = model_frames(module.predictor, x, one_run, causal=False)  # (N, RF, 17, 2)
+    windows = model_frames(module.refiner, x, one_run, causal=False) if window_of(module.refiner) > 1 else None
     weights = torch.ones(x.shape[:2], device=x.device)  # (N, 17)
     parts: list[dict[str, float]] = []
 
     def run() -> None:
         seconds = {"lifter": 0.0, "refiner": 0.0}
         with torch.inference_mode():
-            lift(module, frames, x, camera, weights, sampler, cfg, seconds)
+            lift(module, frames, x, camera, weights, sampler, cfg, seconds, windows)
         parts.append(seconds)
 
     rate = median_rate(run, len(x), device, min_time)

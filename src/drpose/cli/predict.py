@@ -48,7 +48,7 @@ from drpose.checkpoints.calibration import joint_uncertainty
 from drpose.checkpoints.files import resolve_checkpoint
 from drpose.checkpoints.smooth_sidecar import read_smooth_choice
 from drpose.checkpoints.stored import read_checkpoint
-from drpose.cli.predict_windows import causal_mode, describe, predictor_frames
+from drpose.cli.predict_windows import causal_mode, describe, model_frames, window_of
 from drpose.cli.user_errors import reports_override_errors, reports_user_errors
 from drpose.diffusion.reduction import aggregate_jpma, average
 from drpose.errors import UserError
@@ -137,11 +137,12 @@ def frame_people(xy: np.ndarray, inp: Inputs2D, cfg: DictConfig, causal: bool) -
 
 
 def lift(module: Any, frames: Any, x: torch.Tensor, camera: torch.Tensor, weights: torch.Tensor,
-         sampler: SamplerSettings, cfg: DictConfig, seconds: dict[str, float]) -> dict[str, torch.Tensor]:
+         sampler: SamplerSettings, cfg: DictConfig, seconds: dict[str, float], windows: Any = None) -> dict[str, torch.Tensor]:
     """Predictor, root and refiner over ``cfg.batch_size`` frames at a time (a progress bar over frames).
 
     ``frames``: what the predictor reads, sliced like ``x`` (N, 17, 2): ``x`` itself, or a temporal
-    predictor's windows (:func:`drpose.cli.predict_windows.predictor_frames`)."""
+    predictor's windows (:func:`drpose.cli.predict_windows.model_frames`); ``windows``: a window refiner's
+    windows, sliced the same way (None for a single-frame refiner)."""
     from tqdm import tqdm
 
     parts: dict[str, list[torch.Tensor]] = {"initial": [], "root": [], "hyps": [], "refined": [], "flip_gap": []}
@@ -161,6 +162,8 @@ def lift(module: Any, frames: Any, x: torch.Tensor, camera: torch.Tensor, weight
             one_sequence = torch.zeros(n, dtype=torch.int64, device=x.device)  # clip 0, camera 0 (sampler.noise)
             batch = {"pose_2d": x[sl], "index": torch.arange(s, s + n, device=x.device), "root": root,
                      "camera": camera[sl], "clip": one_sequence, "view": one_sequence}
+            if windows is not None:
+                batch["pose_2d_window"] = windows[sl]  # (B, T, 17, 2)
             hyps, _ = module.hypotheses(batch, y_bar, y_bar_flipped, **sampler.refine_kwargs())
         refined = aggregate_jpma(hyps, x[sl], root, camera[sl]) if cfg.reduction == "aggregate" else average(hyps)
         seconds["refiner"] += time.perf_counter() - start
@@ -192,7 +195,7 @@ def predict(cfg: DictConfig) -> tuple[dict[str, np.ndarray], dict[str, float]]:
     path = resolve_checkpoint(cfg.ckpt_path)  # a wrong path, a bad file or a causal mismatch fails before the detector
     ckpt = read_checkpoint(path)
     module, _ = load_drpose(ckpt)
-    causal = causal_mode(cfg.causal, module.predictor, path)
+    causal = causal_mode(cfg.causal, module.predictor, path, module.refiner)
     inp = read_inputs(cfg)
     smoother = stored_smoother(cfg, ckpt, inp.fps, causal)  # checked before the lifting
     module = module.to(cfg.device)
@@ -215,15 +218,17 @@ def predict(cfg: DictConfig) -> tuple[dict[str, np.ndarray], dict[str, float]]:
     dev = torch.device(cfg.device)
     framing = frame_people(filled.xy, inp, cfg, causal)
     x = torch.as_tensor(framing.to_model(filled.xy), device=dev)  # (N, 17, 2)
-    frames = predictor_frames(module.predictor, x, gaps, causal)  # (N, 17, 2), or windows (N, RF, 17, 2)
+    frames = model_frames(module.predictor, x, gaps, causal)  # (N, 17, 2), or windows (N, RF, 17, 2)
+    windows = model_frames(module.refiner, x, gaps, causal) if window_of(module.refiner) > 1 else None  # (N, T, 17, 2)
     camera = torch.as_tensor(camera_vectors(inp, cfg, framing), device=dev)  # (N, 9)
     w = ~filled.missing
     w[~w.any(axis=1)] = True  # no joint of its own: the root follows the filled (interpolated or held) keypoints
     weights = torch.as_tensor(w, dtype=torch.float32, device=dev)
     seconds = {"detector": inp.detections.detect_seconds if inp.detections else math.nan, "lifter": 0.0, "refiner": 0.0}
-    log.info("lifting %d frames: the predictor reads %s", n, describe(module.predictor, causal))
+    log.info("lifting %d frames: the predictor reads %s%s", n, describe(module.predictor, causal),
+             f", the refiner {describe(module.refiner, causal)}" if windows is not None else "")
     with torch.no_grad():
-        res = lift(module, frames, x, camera, weights, sampler, cfg, seconds)
+        res = lift(module, frames, x, camera, weights, sampler, cfg, seconds, windows)
     hyps = res["hyps"]
     spread = (hyps - hyps.mean(1, keepdim=True)).norm(dim=-1).mean(1)  # (N, 17)
     mm = lambda t: (t.detach().cpu().double() * 1000.0).numpy().astype(np.float32)  # noqa: E731

@@ -58,8 +58,9 @@ def _check_inputs(
     x: torch.Tensor, y_bar: torch.Tensor, sample_ids: torch.Tensor | None, y_bar_flipped: torch.Tensor | None
 ) -> torch.Tensor:
     """Validate shapes; returns the (B,) int64 sample ids (default 0..B-1)."""
-    if x.ndim != 3 or x.shape[1:] != (NUM_JOINTS, 2):
-        raise ValueError(f"refine: x must have shape (B, {NUM_JOINTS}, 2), got {tuple(x.shape)}")
+    if x.ndim not in (3, 4) or x.shape[-2:] != (NUM_JOINTS, 2):
+        raise ValueError(f"refine: x must have shape (B, {NUM_JOINTS}, 2) or a window (B, T, {NUM_JOINTS}, 2), "
+                         f"got {tuple(x.shape)}")
     B = x.shape[0]
     if y_bar.shape != (B, NUM_JOINTS, 3):
         raise ValueError(f"refine: y_bar must have shape ({B}, {NUM_JOINTS}, 3) like x, got {tuple(y_bar.shape)}")
@@ -110,6 +111,9 @@ def refine(
 ) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:
     """H hypotheses per sample: x (B, 17, 2), y_bar (B, 17, 3) -> (B, H, 17, 3) [, steps (B, K, H, 17, 3)].
 
+    A refiner conditioned on a window of frames (``reads_window``) takes x as (B, T, 17, 2); the mirrored
+    pass mirrors every frame of it.
+
     ``sample_ids`` (B,) int64 key the noise (pass dataset row indices for batch-independent results;
     default 0..B-1). ``chunk_rows`` bounds the rows of one refiner call (both flip passes included).
     ``y_bar_flipped``: the predictor's output for the flipped 2D, used by the mirrored pass;
@@ -139,7 +143,7 @@ def refine(
         x, y_bar = x.float(), y_bar.float()
         if flip:
             y_bar_f = y_bar_flipped.float() if y_bar_flipped is not None else flip_pose(y_bar)
-            x_pair = torch.cat([x, flip_pose(x)])  # (2B, 17, 2): rows b and B + b of sample b
+            x_pair = torch.cat([x, flip_pose(x)])  # (2B, [T,] 17, 2): rows b and B + b of sample b
             y_bar_pair = torch.cat([y_bar, y_bar_f])  # (2B, 17, 3)
         out = torch.empty(N, NUM_JOINTS, 3, device=device)
         steps_out = torch.empty(B, K, H, NUM_JOINTS, 3, device=device) if return_steps else None

@@ -21,6 +21,7 @@ from drpose.evaluation.stopping_step import check_stop, stop_results
 from drpose.evaluation.test_pass import evaluation_pass
 from drpose.evaluation.uncertainty import uncertainty_report, write_uncertainty
 from drpose.io import atomic_write_json, write_csv
+from drpose.lit.common import check_refiner_windows, check_windows
 from drpose.lit.drpose_module import DRPoseModule
 from drpose.lit.trainer import build_loggers
 from drpose.settings import EvalSettings
@@ -40,6 +41,9 @@ def run_test(module: DRPoseModule, datamodule: L.LightningDataModule, ckpt: Stor
     if not datamodule.has_split(split):
         raise UserError(f"eval.split={split}: expected test, or val for a dataset with a validation split "
                         f"({type(datamodule).__name__} has val: {datamodule.has_split('val')})")
+    window, causal = getattr(datamodule, "window", 1), getattr(datamodule, "causal", False)
+    check_windows(module.predictor, window, causal)  # a model trained on other windows: one line, before the pass
+    check_refiner_windows(module.refiner, window, causal)
     refined = module.refiner is not None
     stop = check_stop(sampler.stop, split) if refined else "last"
     check_smooth(settings.smooth, split)

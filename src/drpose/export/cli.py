@@ -13,6 +13,7 @@ from omegaconf import DictConfig
 
 import drpose.cli.hydra_config  # noqa: F401  (registers resolvers)
 from drpose.checkpoints.stored import read_checkpoint
+from drpose.cli.predict_windows import window_of
 from drpose.cli.user_errors import reports_override_errors, reports_user_errors
 from drpose.errors import UserError
 from drpose.export.graphs import export_onnx
@@ -54,6 +55,11 @@ def export(cfg: DictConfig) -> dict[str, Any]:
     if module.condition != "flip_mean":
         raise UserError(f"ckpt_path={path}: refiner.condition={module.condition}; the exported graphs condition on "
                         "the flip-averaged pose (refiner.condition=flip_mean) only")
+    windowed = [f"its {name} reads windows of frames" for name, m in (("predictor", module.predictor),
+                                                                      ("refiner", module.refiner)) if window_of(m) > 1]
+    if windowed:
+        raise UserError(f"ckpt_path={path}: {' and '.join(windowed)}; the exported graphs take one frame's 2D "
+                        "(B, 17, 2): export a single-frame checkpoint (docs/temporal.md, \"Not yet wired\")")
     folder = Path(cfg.out_dir or cfg.paths.output_dir)
     files = FORMATS[cfg.format](module.predictor.eval(), module.refiner.eval(), folder, opset=int(cfg.opset))
     meta = {"format": cfg.format, "checkpoint": str(path), "files": {k: Path(v).name for k, v in files.items()},

@@ -94,6 +94,32 @@ def check_windows(predictor: nn.Module, window: int, causal: bool) -> None:
                         f"data.window={window}, data.causal={str(bool(causal)).lower()}")
 
 
+def reads_window(refiner: nn.Module | None) -> bool:
+    """Whether a refiner is conditioned on a window of frames (``refiner.window`` > 1, docs/temporal.md)."""
+    return bool(getattr(refiner, "reads_window", False))
+
+
+def refiner_input(refiner: nn.Module, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+    """The refiner's 2D condition of a batch: the window (B, T, 17, 2) for one that reads a window, else (B, 17, 2)."""
+    if not reads_window(refiner):
+        return batch["pose_2d"]
+    if WINDOW_KEY not in batch:
+        raise UserError(f"the refiner is conditioned on windows of {refiner.window} frames, but the batches have "
+                        f"none: set data.window={refiner.window}")
+    return batch[WINDOW_KEY]
+
+
+def check_refiner_windows(refiner: nn.Module | None, window: int, causal: bool) -> None:
+    """A refiner conditioned on T frames needs the DataModule's windows to be exactly T frames, causal as it is."""
+    if not reads_window(refiner):
+        return
+    own, own_causal = int(refiner.window), bool(refiner.causal)
+    if window != own or own_causal != bool(causal):
+        raise UserError(f"the refiner is conditioned on windows of {own} frames (causal={str(own_causal).lower()}): "
+                        f"it needs data.window={own} and data.causal={str(own_causal).lower()}; the data has "
+                        f"data.window={window}, data.causal={str(bool(causal)).lower()}")
+
+
 def predictor_passes(predictor: nn.Module, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """f(x) and f(flip x), both (B, 17, 3), from one predictor call on (2B, 17, 2) (or windows (2B, T, 17, 2))."""
     plain, mirrored = predictor(torch.cat([x, flip_pose(x)])).chunk(2)

@@ -19,6 +19,7 @@ from drpose.geometry.skeleton import flip_pose
 from drpose.lit.common import (
     CONDITIONS,
     check_condition,
+    check_refiner_windows,
     check_windows,
     conditioning,
     flip_mean,
@@ -27,6 +28,7 @@ from drpose.lit.common import (
     predictor_input,
     predictor_input_key,
     predictor_passes,
+    refiner_input,
 )
 from drpose.metrics.functional import mpjpe
 from drpose.models.layers import zero_root
@@ -166,7 +168,7 @@ class DRPoseModule(L.LightningModule):
         return_steps = scfg.pop("return_steps", False)
         ids = noise_ids(batch, scfg.pop("noise", "frame"))  # (B,) what keys each row's noise
         out = refine(
-            self.refiner, batch["pose_2d"], y_bar, self.diffusion, sample_ids=ids,
+            self.refiner, refiner_input(self.refiner, batch), y_bar, self.diffusion, sample_ids=ids,
             return_steps=return_steps, y_bar_flipped=y_bar_flipped, **sampler_kwargs(scfg),
         )
         hyps, steps = out if return_steps else (out, None)
@@ -188,6 +190,7 @@ class DRPoseModule(L.LightningModule):
         """The DataModule caches the frozen predictor's outputs once per split (deterministic in eval mode)."""
         dm = self.trainer.datamodule
         check_windows(self.predictor, getattr(dm, "window", 1), getattr(dm, "causal", False))
+        check_refiner_windows(self.refiner, getattr(dm, "window", 1), getattr(dm, "causal", False))
         dm.cache_predictions(self.cached_poses, splits=("train", "val"), inputs=predictor_input_key(self.predictor))
 
     def on_after_batch_transfer(self, batch: dict[str, torch.Tensor], dataloader_idx: int) -> dict[str, torch.Tensor]:
@@ -207,7 +210,7 @@ class DRPoseModule(L.LightningModule):
         return batch
 
     def training_step(self, batch: dict[str, torch.Tensor], batch_idx: int) -> torch.Tensor:
-        y0, y_bar, x = batch["pose_3d"], batch["y_bar"], batch["pose_2d"]  # x0 target: ground truth, metres
+        y0, y_bar, x = batch["pose_3d"], batch["y_bar"], refiner_input(self.refiner, batch)  # x0 target: metres
         t = self.diffusion.sample_timesteps(len(y0), device=y0.device)  # (B,) per-sample timesteps
         y_t = self.diffusion.q_sample(y0, t, torch.randn_like(y0))  # forward process
         y0_hat = self.refiner(y_t, y_bar, x, t)  # x0-prediction

@@ -2,6 +2,9 @@
 (docs/method.md#refiner).
 
 ``forward(y_t, y_bar, x, t) -> y0_hat`` (x0-prediction). Hidden state is joint-major (J, B, C).
+With ``window`` T > 1 the 2D condition ``x`` is a window of T frames (B, T, 17, 2) around the refined frame
+(``causal``: ending at it), stacked per joint into the condition's ChebConv (2T input channels): the temporal
+refiner of docs/temporal.md; T = 1 is the paper's single-frame SGCT.
 """
 
 from __future__ import annotations
@@ -126,6 +129,8 @@ class SGCTRefiner(nn.Module):
     In eval mode without gradients, batches run in slices of ``inference_chunk`` rows (same result).
     ``forward(..., group=G)`` takes one 2D pose and timestep per G consecutive rows (the H hypotheses of
     a sample): the conditioning (time embedding, 2D ChebConv, DiT modulations) is computed once per group.
+    ``window`` T > 1: the 2D condition is the T frames' 2D (B, T, 17, 2) (``causal``: the window ends at the
+    refined frame; recorded for the callers that build the windows, the model itself reads what it is given).
     """
 
     accepts_group = True  # drpose.diffusion.refine passes group=H
@@ -143,6 +148,8 @@ class SGCTRefiner(nn.Module):
         prm_gate: str = "xy",
         prm_hidden: int = 1024,
         prm_dropout: float = 0.5,
+        window: int = 1,
+        causal: bool = False,
         inference_chunk: int = 256,
     ) -> None:
         super().__init__()
@@ -150,11 +157,14 @@ class SGCTRefiner(nn.Module):
             raise ValueError(f"SGCTRefiner: prm_gate must be one of {PRM_GATES}, got {prm_gate!r}")
         if dim % 2:
             raise ValueError(f"SGCTRefiner: dim must be even (sinusoidal time embedding), got {dim}")
+        if isinstance(window, bool) or not isinstance(window, int) or window < 1 or window % 2 == 0:
+            raise ValueError(f"SGCTRefiner: window must be a positive odd number of frames, got {window!r}")
         self.dim = dim
         self.prm_gate = prm_gate
+        self.window, self.causal = window, bool(causal)
         self.inference_chunk = check_chunk(inference_chunk, "SGCTRefiner")
         self.input_conv = ChebConv(6, dim, cheb_order)  # [y_bar, y_t] per joint
-        self.cond_conv = ChebConv(2, dim, cheb_order)  # 2D pose condition
+        self.cond_conv = ChebConv(2 * window, dim, cheb_order)  # 2D pose condition: T frames' (x, y) per joint
         self.time_mlp = nn.Sequential(nn.Linear(dim, 2 * dim), nn.SiLU(), nn.Linear(2 * dim, dim))
         self.attn_blocks = nn.ModuleList(ConditionedAttentionBlock(dim, num_heads, dropout) for _ in range(num_layers))
         self.cheb_blocks = nn.ModuleList(ResidualChebBlock(dim, dropout, cheb_order) for _ in range(num_layers))
@@ -168,11 +178,19 @@ class SGCTRefiner(nn.Module):
                 nn.Linear(prm_hidden, NUM_JOINTS * gated), nn.Sigmoid(),
             )
 
+    @property
+    def reads_window(self) -> bool:
+        """Whether ``x`` is a window of frames (B, T, 17, 2): the callers pass ``pose_2d_window``."""
+        return self.window > 1
+
     def intermediate(self, y_t: Tensor, y_bar: Tensor, x: Tensor, t: Tensor) -> Tensor:
-        """The SGCT output ``y_mid`` (B, 17, 3), before the PRM gate; x (U, 17, 2), t (U,), U divides B."""
+        """The SGCT output ``y_mid`` (B, 17, 3), before the PRM gate; x (U, 17, 2) or a window (U, T, 17, 2),
+        t (U,), U divides B."""
         dt = self.input_conv.weight.dtype  # inputs follow the weights: bf16 weights give bf16 activations
         h = self.input_conv(torch.cat([y_bar, y_t], dim=-1).transpose(0, 1).to(dt))  # (J, B, C)
         time = self.time_mlp(sinusoidal_embedding(t, self.dim).to(dt))  # (U, C)
+        if x.dim() == 4:  # a window: frame t's (x, y) of joint j at channels 2t, 2t + 1 of joint j
+            x = x.permute(0, 2, 1, 3).reshape(x.shape[0], NUM_JOINTS, -1)  # (U, 17, 2T)
         # c = MLP_t(sinusoidal(t)) + ChebConv(x); only SiLU(c) is used by the modulations.
         silu_c = F.silu(self.cond_conv(x.transpose(0, 1).to(dt)).add_(time))  # (J, U, C)
         for attn, cheb in zip(self.attn_blocks, self.cheb_blocks):
@@ -193,8 +211,9 @@ class SGCTRefiner(nn.Module):
     def forward(self, y_t: Tensor, y_bar: Tensor, x: Tensor, t: Tensor, group: int = 1) -> Tensor:
         """``y0_hat`` (B, 17, 3) from noisy ``y_t`` (B, 17, 3), initial ``y_bar`` (B, 17, 3), 2D ``x`` and
         timesteps ``t``: (B, 17, 2) and (B,), or with ``group`` G, (B/G, 17, 2) and (B/G,) shared by each G
-        consecutive rows. The root joint is not zeroed (the caller handles root-relativity)."""
-        _check_inputs(y_t, y_bar, x, t, group)
+        consecutive rows; with ``window`` T > 1, x is (B, T, 17, 2) (or (B/G, T, 17, 2)). The root joint is
+        not zeroed (the caller handles root-relativity)."""
+        _check_inputs(y_t, y_bar, x, t, group, self.window)
         compiled = self.compiled_slice is not None and not self.training and not torch.is_grad_enabled()
         return run_in_chunks(self, self.compiled_slice if compiled else self._refine, self.inference_chunk,
                              y_t, y_bar, grouped=(x, t), group=group, pad=compiled)
@@ -219,7 +238,7 @@ class SGCTOnlyRefiner(SGCTRefiner):
         super().__init__(prm=prm, **kwargs)
 
 
-def _check_inputs(y_t: Tensor, y_bar: Tensor, x: Tensor, t: Tensor, group: int) -> None:
+def _check_inputs(y_t: Tensor, y_bar: Tensor, x: Tensor, t: Tensor, group: int, window: int) -> None:
     where = "SGCTRefiner.forward"
     if y_t.dim() != 3 or tuple(y_t.shape[1:]) != (NUM_JOINTS, 3):
         raise ValueError(f"{where}: y_t expected shape (B, {NUM_JOINTS}, 3), got {tuple(y_t.shape)}")
@@ -229,6 +248,7 @@ def _check_inputs(y_t: Tensor, y_bar: Tensor, x: Tensor, t: Tensor, group: int) 
     u, of = b // group, f"B = {b} from y_t" if group == 1 else f"B / group = {b} / {group}"
     if tuple(y_bar.shape) != (b, NUM_JOINTS, 3):
         raise ValueError(f"{where}: y_bar expected shape {(b, NUM_JOINTS, 3)} (B = {b} from y_t), got {tuple(y_bar.shape)}")
-    for name, value, shape in (("x", x, (u, NUM_JOINTS, 2)), ("t", t, (u,))):
+    x_shape = (u, NUM_JOINTS, 2) if window == 1 else (u, window, NUM_JOINTS, 2)
+    for name, value, shape in (("x", x, x_shape), ("t", t, (u,))):
         if tuple(value.shape) != shape:
             raise ValueError(f"{where}: {name} expected shape {shape} ({of}), got {tuple(value.shape)}")
