@@ -152,9 +152,9 @@ def test_temporal_protocol_gets_its_own_section_with_smoothness(tmp_path, capsys
     assert main([str(tmp_path)]) == 0
     out = capsys.readouterr().out
     assert "## Detected 2D, temporal (TCN, 27 frames)" in out and "## Detected 2D (headline)" not in out
-    assert "| TCN (27 frames) (initial predictor) | 141.5 ± 0.7" in out  # sd of (141, 142) = 0.707
-    assert "| refined (TCN (27 frames) + SGCT + PRM (DRPose)) | 131.5 ± 0.7 | 21.0 ± 1.4 | 32.0 ± 2.8 |" in out
-    assert "| initial predictor (TCN (27 frames)) | 141.5 ± 0.7 | 17.0 ± 1.4 | 26.0 ± 2.8 |" in out
+    assert "| TCN (initial predictor) | 141.5 ± 0.7" in out  # sd of (141, 142) = 0.707
+    assert "| refined (TCN + SGCT + PRM (DRPose)) | 131.5 ± 0.7 | 21.0 ± 1.4 | 32.0 ± 2.8 |" in out
+    assert "| initial predictor (TCN) | 141.5 ± 0.7 | 17.0 ± 1.4 | 26.0 ± 2.8 |" in out
 
 
 def _stored(res: dict, refiner: str) -> dict:

@@ -31,7 +31,7 @@ PROTOCOLS = {"detector": "Detected 2D (headline)", "gt": "Ground-truth 2D",
              # scripts/reproduce_cmu.sh TEMPORAL=1: experiment=cmu_temporal, the TCN over 27 frames (docs/temporal.md)
              "detector-temporal": "Detected 2D, temporal (TCN, 27 frames)",
              "gt-temporal": "Ground-truth 2D, temporal (TCN, 27 frames)"}
-PREDICTOR_LABELS = {"dcgct": "DC-GCT", "htnet": "HTNet", "tcn": "TCN (27 frames)"}
+PREDICTOR_LABELS = {"dcgct": "DC-GCT", "htnet": "HTNet", "tcn": "TCN"}  # the window: the protocol's title
 REFINER_LABELS = {"sgct": "SGCT", "sgct_prm": "SGCT + PRM (DRPose)"}  # also the order of the rows
 RECIPE = "h1k1"  # the role (file name part) of each seed's recipe run
 
