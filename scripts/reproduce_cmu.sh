@@ -44,6 +44,19 @@ QUIET=(trainer.enable_progress_bar=false)
 # CPU float reductions, hence the trained weights, depend on torch's thread count: pin it so that a rerun
 # on another machine (or under another load) gives the same numbers. results.json records it (provenance).
 export OMP_NUM_THREADS=${OMP_NUM_THREADS:-2}
+if [ -n "$COMPARE" ]; then  # a compared refiner must differ from the recipe's: checked before hours of training
+  # shellcheck disable=SC2086  # TRAIN_ARGS is a list of overrides
+  recipe_refiner=$($PY -c 'import sys, drpose.cli.hydra_config; from hydra import compose, initialize_config_dir
+from drpose.locations import conf_dir
+initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3")
+print(compose("train", overrides=sys.argv[1:]).refiner.name)' experiment="${EXPERIMENT:-cmu}" $TRAIN_ARGS)
+  for refiner in $COMPARE; do
+    if [ "$refiner" = "$recipe_refiner" ]; then
+      echo "reproduce_cmu.sh: COMPARE=$COMPARE names the recipe's own refiner ($recipe_refiner): name another one" >&2
+      exit 2
+    fi
+  done
+fi
 mkdir -p "$RESULTS"
 manifest=$RESULTS/manifest.txt
 timing=$RESULTS/reproduce_timing.csv
