@@ -133,6 +133,7 @@ def test_quick_run_layout(quick_result: dict) -> None:
     assert r["export"] == {"skipped": "--no-export"}
     p = r["temporal"]
     assert (p["predictor"], p["receptive_field"], p["causal"], p["H"], p["frames"]) == ("tcn", 27, False, 1, 16)
+    assert p["refiner_window"] == 27  # the refiner reads the same windows, as experiment=cmu_temporal
     assert all(_positive(p[k]) for k in ("frames_per_s", "lifter_frames_per_s", "refiner_frames_per_s"))
     assert r["targets"]["temporal_frames_per_s"]["achieved"] == p["frames_per_s"]
     c = r["contended"]

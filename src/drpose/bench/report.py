@@ -61,7 +61,8 @@ def format_report(r: dict[str, Any]) -> str:
                  f"{x['max_abs_diff_mm']:.1e} mm")
     if r.get("temporal"):
         p = r["temporal"]
-        lines.append(f"temporal (predict.py, {p['predictor']} receptive field {p['receptive_field']} + {p['refiner']} "
+        window = f" on {p['refiner_window']} frames" if p.get("refiner_window", 1) > 1 else ""
+        lines.append(f"temporal (predict.py, {p['predictor']} receptive field {p['receptive_field']} + {p['refiner']}{window} "
                      f"H={p['H']} K={p['K']}, {p['frames']} frames, {p['threads']} thr): {p['frames_per_s']:.1f} "
                      f"frames/s (lifter {p['lifter_frames_per_s']:.1f}, refiner {p['refiner_frames_per_s']:.1f})")
     if r.get("contended"):
