@@ -412,7 +412,7 @@ def test_refine_input_errors(diffusion, mlp):
     x, y_bar = random_2d(2, 28), random_poses(2, 29)
     with pytest.raises(ValueError, match=r"y_bar must have shape \(2, 17, 3\) like x, got \(3, 17, 3\)"):
         refine(mlp, x, random_poses(3, 0), diffusion, H=1, K=1)
-    with pytest.raises(ValueError, match=r"x must have shape \(B, 17, 2\), got \(2, 16, 2\)"):
+    with pytest.raises(ValueError, match=r"x must have shape \(B, 17, 2\) or a window \(B, T, 17, 2\), got \(2, 16, 2\)"):
         refine(mlp, x[:, :16], y_bar, diffusion, H=1, K=1)
     msg = r"sample_ids must be a \(2,\) int64 tensor, got shape \(2,\) dtype torch.int32"
     with pytest.raises(ValueError, match=msg):
