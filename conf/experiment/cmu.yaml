@@ -1,5 +1,5 @@
 # @package _global_
-# The real-motion benchmark (docs/results.md): CMU mocap, DC-GCT + SGCT + PRM, selected on a validation
+# The real-motion benchmark (docs/results.md): CMU mocap, DC-GCT + SGCT, selected on a validation
 # person held out of training (CMU49, drpose.protocols.CMU_VAL_SUBJECTS: unseen person and motion, as the
 # test subjects are); protocol = data.keypoints (detector | gt), one model each:
 #   python train.py experiment=cmu data.keypoints=detector
@@ -12,11 +12,13 @@
 # clip of all training subjects: data.val_subjects=[] data.train_subjects=<all five>.)
 # Round 4: the refiner trains on augmented rows (augment=all, stage 2 only), the predictor on the data as it
 # is: chosen on the validation person over augment=none and augment=all in both stages (docs/results.md,
-# "Round 4: how the recipe is chosen"); augment=none gives round 3's recipe.
+# "Round 4: how the recipe is chosen"); augment=none refiner=sgct_prm gives round 3's recipe. The refiner is SGCT without the
+# PRM, by the same rule within this augmentation (validation mean of 3 seeds 132.8 against 133.1 mm with the
+# PRM: level, the rule decides; docs/results.md, "Round 4 headline"); refiner=sgct_prm gives the paper's.
 defaults:
   - override /data: cmu
   - override /predictor: dcgct
-  - override /refiner: sgct_prm
+  - override /refiner: sgct
   - override /sampler: single
   - override /augment: all
 
