@@ -15,8 +15,9 @@ from omegaconf import DictConfig, OmegaConf
 
 from drpose.bench.timing import median_rate
 from drpose.cli.predict import lift
-from drpose.cli.predict_windows import model_frames, window_of
+from drpose.cli.predict_windows import model_frames
 from drpose.lit.build import predictor_from_cfg, refiner_from_cfg
+from drpose.lit.common import window_of
 from drpose.lit.drpose_module import DRPoseModule
 from drpose.settings import SamplerSettings
 

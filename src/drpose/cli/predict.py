@@ -48,7 +48,7 @@ from drpose.checkpoints.calibration import joint_uncertainty
 from drpose.checkpoints.files import resolve_checkpoint
 from drpose.checkpoints.smooth_sidecar import read_smooth_choice
 from drpose.checkpoints.stored import read_checkpoint
-from drpose.cli.predict_windows import causal_mode, describe, model_frames, window_of
+from drpose.cli.predict_windows import causal_mode, describe, model_frames
 from drpose.cli.user_errors import reports_override_errors, reports_user_errors
 from drpose.diffusion.reduction import aggregate_jpma, average
 from drpose.errors import UserError
@@ -61,6 +61,7 @@ from drpose.inference.missing import fill_absent_frames
 from drpose.inference.root import estimate_root
 from drpose.inference.smoothing import at_rate, smooth_runs
 from drpose.io import atomic_write_npz
+from drpose.lit.common import window_of
 from drpose.lit.loading import load_drpose
 from drpose.locations import conf_dir
 from drpose.settings import SamplerSettings

@@ -21,16 +21,7 @@ from torch import nn
 
 from drpose.data.windows import WindowView, run_windows
 from drpose.errors import UserError
-
-
-def window_of(model: nn.Module | None) -> int:
-    """The frames a model reads per output frame: a temporal predictor's receptive field, a window refiner's
-    window (``refiner.window``), else 1."""
-    if getattr(model, "temporal", False):
-        return int(model.receptive_field)
-    if getattr(model, "reads_window", False):
-        return int(model.window)
-    return 1
+from drpose.lit.common import window_of
 
 
 def causal_mode(option: bool | None, predictor: nn.Module, path: Path, refiner: nn.Module | None = None) -> bool:

@@ -13,12 +13,12 @@ from omegaconf import DictConfig
 
 import drpose.cli.hydra_config  # noqa: F401  (registers resolvers)
 from drpose.checkpoints.stored import read_checkpoint
-from drpose.cli.predict_windows import window_of
 from drpose.cli.user_errors import reports_override_errors, reports_user_errors
 from drpose.errors import UserError
 from drpose.export.graphs import export_onnx
 from drpose.export.onnx_runner import META_FILE, OnnxSampler
 from drpose.io import atomic_write_json
+from drpose.lit.common import window_of
 from drpose.lit.drpose_module import DRPoseModule
 from drpose.lit.loading import load_drpose
 from drpose.locations import conf_dir

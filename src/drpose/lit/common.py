@@ -94,14 +94,19 @@ def check_windows(predictor: nn.Module, window: int, causal: bool) -> None:
                         f"data.window={window}, data.causal={str(bool(causal)).lower()}")
 
 
-def reads_window(refiner: nn.Module | None) -> bool:
-    """Whether a refiner is conditioned on a window of frames (``refiner.window`` > 1, docs/temporal.md)."""
-    return bool(getattr(refiner, "reads_window", False))
+def window_of(model: nn.Module | None) -> int:
+    """The frames a model reads per output frame: a temporal predictor's receptive field, a window refiner's
+    window (``refiner.window``, docs/temporal.md), else 1."""
+    if getattr(model, "temporal", False):
+        return int(model.receptive_field)
+    if getattr(model, "reads_window", False):
+        return int(model.window)
+    return 1
 
 
 def refiner_input(refiner: nn.Module, batch: dict[str, torch.Tensor]) -> torch.Tensor:
     """The refiner's 2D condition of a batch: the window (B, T, 17, 2) for one that reads a window, else (B, 17, 2)."""
-    if not reads_window(refiner):
+    if window_of(refiner) == 1:
         return batch["pose_2d"]
     if WINDOW_KEY not in batch:
         raise UserError(f"the refiner is conditioned on windows of {refiner.window} frames, but the batches have "
@@ -111,7 +116,7 @@ def refiner_input(refiner: nn.Module, batch: dict[str, torch.Tensor]) -> torch.T
 
 def check_refiner_windows(refiner: nn.Module | None, window: int, causal: bool) -> None:
     """A refiner conditioned on T frames needs the DataModule's windows to be exactly T frames, causal as it is."""
-    if not reads_window(refiner):
+    if window_of(refiner) == 1:
         return
     own, own_causal = int(refiner.window), bool(refiner.causal)
     if window != own or own_causal != bool(causal):
